@@ -8,6 +8,7 @@ import pytest
 from vibkit.config import ChannelMap, Drivetrain, ModelConfig, parse_config
 from vibkit.dsp.speed import (
     SpeedReference,
+    refine_speed,
     speed_from_channel,
     speed_from_tacho,
     speed_from_vibration,
@@ -189,3 +190,28 @@ def test_the_two_frequency_facts() -> None:
     # polygon order 20 at 280 km/h on R = 0.43 m: f = N v / (2 pi R) = 575.7 Hz
     ref = SpeedReference.from_speed_kmh([0.0, 10.0], [280.0, 280.0], wheel_radius_m=0.43)
     assert 20 * ref.wheel_hz[0] == pytest.approx(575.75, abs=0.01)  # 575.7 as printed in the seed
+
+
+def test_speed_channel_refined_on_the_mesh_order() -> None:
+    """A 1 km/h-quantised speed channel read with a 0.3 % rolling-radius error puts the 85th order ~0.25
+    order off; refined on that order of the vibration it is within 0.02 % of the truth."""
+    truth = runup_profile(150.0, 250.0, 20.0, wheel_radius_m=R)
+    acc, _ = order_locked(truth, {85.0: 1.0, 2.43: 0.5}, fs=5120.0, noise_rms=0.5, seed=4)
+    sp = speed_channel(truth, fs=10.0, step_kmh=1.0)
+    coarse = speed_from_channel(sp, wheel_radius_m=R * 0.997)  # the analyst's radius 0.3 % small
+    assert np.median(np.abs(_rel_err(coarse, truth))) > 2e-3
+    ref = refine_speed(coarse, acc, order=85.0)
+    assert ref.source == "speed+vibration"
+    assert ref.params["refined_on"]["confident_fraction"] > 0.9
+    inner = (ref.t > 1.0) & (ref.t < 19.0)
+    assert np.median(np.abs(_rel_err(ref, truth)[inner])) < 2e-4
+    assert ref.segments == coarse.segments and np.array_equal(ref.t, coarse.t)
+
+
+def test_refine_speed_keeps_the_reference_without_the_order() -> None:
+    truth = runup_profile(150.0, 250.0, 20.0, wheel_radius_m=R)
+    noise, _ = order_locked(truth, {}, fs=5120.0, noise_rms=1.0, seed=5)
+    coarse = speed_from_channel(speed_channel(truth, fs=10.0), wheel_radius_m=R)
+    assert refine_speed(coarse, noise, order=85.0) is coarse
+    with pytest.raises(ParameterError, match="rel_band"):
+        refine_speed(coarse, noise, order=85.0, rel_band=0.5)

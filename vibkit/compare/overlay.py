@@ -65,23 +65,48 @@ def response_channels(rec: Recording, config: ModelConfig) -> list[str]:
     return names
 
 
-def simulate_like(config: ModelConfig, rec: Recording, *, seed: int = 0) -> Recording:
-    """The built-in model driven by `rec`'s own speed (and torque channel), sampled like `rec`."""
+def simulate_like(config: ModelConfig, rec: Recording, *, seed: int = 0, speed: SpeedReference | None = None) -> Recording:
+    """The built-in model driven by `rec`'s own speed (and torque channel), sampled like `rec`.
+
+    `speed` is the reference to drive it with (default :func:`speed_of`, the one :func:`compare` uses,
+    so that model and measurement put the same order at the same place of the order map).
+    """
     from ..model import OperatingProfile, simulate
 
     names = response_channels(rec, config)
     if not config.channels.response:  # compared channels come from the roles: ask the model for them
         config = config.replace(channels=dataclasses.replace(config.channels, response=tuple(names)))
-    profile = OperatingProfile.from_recording(rec, config)
+    if speed is None:
+        speed = speed_of(rec, config)
+    torque = rec[config.channels.torque] if config.channels.torque and config.channels.torque in rec else None
+    profile = OperatingProfile.from_speed(speed, torque=torque)
     fs = max(rec[n].fs for n in names)
     return simulate(config, profile, fs_out=fs, template=rec, seed=seed)
 
 
 def speed_of(rec: Recording, config: ModelConfig) -> SpeedReference:
-    """The recording's wheel-speed reference (tacho > speed channel > vibration; vibkit.dsp.speed)."""
+    """The recording's wheel-speed reference (tacho > speed channel > vibration; vibkit.dsp.speed).
+
+    A speed channel (train bus, GPS: about 1 km/h resolution, a delay, the rolling radius) puts the
+    mesh order one or two order bins off; it is corrected on the mesh line of the response channel
+    that tracks it best (:func:`vibkit.dsp.speed.refine_speed`), and kept as it is where no channel
+    shows the mesh line confidently.
+    """
     from ..dsp import speed as _speed
 
-    return _speed.speed_reference(rec, config)
+    ref = _speed.speed_reference(rec, config)
+    if ref.source != "speed":
+        return ref
+    best = ref
+    for name in response_channels(rec, config):
+        try:
+            r = _speed.refine_speed(ref, rec[name], order=float(config.drivetrain.gear_teeth))
+        except ParameterError:
+            continue
+        frac = r.params.get("refined_on", {}).get("confident_fraction", 0.0) if r is not ref else 0.0
+        if frac > (best.params.get("refined_on", {}).get("confident_fraction", 0.0) if best is not ref else 0.0):
+            best = r
+    return best
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -273,7 +298,7 @@ def compare(rec: Recording, config: ModelConfig, *, simulation: Recording | None
     if speed is None:
         speed = speed_of(rec, config)
     if simulation is None:
-        simulation = (simulator or simulate_like)(config, rec)
+        simulation = simulator(config, rec) if simulator is not None else simulate_like(config, rec, speed=speed)
     for n in names:
         if n not in simulation:
             raise ParameterError(f"simulation lacks response channel {n!r} of {src}")

@@ -29,7 +29,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from ..config import ModelConfig
 
-__all__ = ["SpeedReference", "speed_from_channel", "speed_from_tacho", "speed_from_vibration", "speed_reference"]
+__all__ = ["SpeedReference", "refine_speed", "speed_from_channel", "speed_from_tacho", "speed_from_vibration",
+           "speed_reference"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -649,6 +650,82 @@ def speed_from_vibration(ch: Channel, *, order: float, wheel_radius_m: float,
         warnings.warn(f"channel {name!r}: only {100 * frac:.0f} % of frames track order {order:g} with "
                       f"confidence >= {min_confidence:g}", stacklevel=2)
     return _assemble(pieces, R, "vibration", params, f"channel {name!r}")
+
+
+def refine_speed(ref: SpeedReference, ch: Channel, *, order: float, rel_band: float = 0.02, frame_s: float = 0.5,
+                 min_confidence: float = 0.9, min_fraction: float = 0.5, smoothing_s: float = 1.0) -> SpeedReference:
+    """A coarse speed reference (speed channel, GPS) corrected on a known order of the vibration.
+
+    A train-bus or GPS speed has a resolution of about 1 km/h (0.4 % at 250 km/h), a delay and a
+    rolling-radius error, so the mesh line of a gearbox (85 wheel orders) lands one or two order bins
+    away from where the reference puts it. Per STFT frame the peak of `ch` within ``order * f_ref
+    (1 +- rel_band)`` is located (parabola through the log power); its confidence is that of
+    :func:`speed_from_vibration` (probability that the peak is not noise among the band's bins). The
+    ratio measured/reference of the confident frames is smoothed by a cubic spline with knots every
+    `smoothing_s` (held constant beyond the first and last confident frame) and multiplies the
+    reference, so the result keeps the reference's time grid and segments and follows the order
+    line exactly where it is seen.
+
+    Returns `ref` unchanged when fewer than `min_fraction` of the frames are confident (the order is
+    not there or not the strongest line of its band). The result's ``source`` is ``"speed+vibration"``
+    and its ``params`` say which channel and order, the confident fraction and the median correction.
+    """
+    order = _check_positive("order", order)
+    if not (0 < rel_band < 0.2):
+        raise ParameterError(f"{rel_band=} must be in (0, 0.2)")
+    nperseg = round(_check_positive("frame_s", frame_s) * ch.fs)
+    if nperseg > ch.n_samples or nperseg < 16:
+        return ref
+    from .stft import stft
+
+    sg = stft(ch, window="hann", nperseg=nperseg, hop=max(1, nperseg // 4), scaling="psd")
+    f, tf = sg.frequency_hz, np.asarray(sg.t, np.float64)
+    df = float(f[1] - f[0])
+    inside = np.zeros(tf.size, bool)
+    half = nperseg / (2 * ch.fs)
+    for a, b in ref.segments:
+        inside |= (tf - half >= a) & (tf + half <= b)
+    f_ref = order * ref.wheel_hz_at(tf)
+    ratio = np.full(tf.size, np.nan)
+    conf = np.zeros(tf.size)
+    P_all = np.asarray(sg.amplitude, np.float64)
+    for j in np.flatnonzero(inside & (f_ref > 0)):
+        lo, hi = f_ref[j] * (1 - rel_band), min(f_ref[j] * (1 + rel_band), 0.95 * ch.fs / 2)
+        ib = np.flatnonzero((f >= lo) & (f <= hi))
+        if ib.size < 8:
+            continue
+        P = P_all[ib, j]
+        med = float(np.median(P))
+        if not med > 0:
+            continue
+        k = int(np.argmax(P))
+        conf[j] = float(np.exp(ib.size * np.log1p(-min(2.0 ** (-P[k] / med), 1 - 1e-16))))
+        if 0 < k < ib.size - 1:
+            a_, b_, c_ = np.log(np.maximum(P[k - 1:k + 2], 1e-300))
+            den = a_ - 2 * b_ + c_
+            d = 0.5 * (a_ - c_) / den if den != 0 else 0.0
+            d = d if abs(d) <= 1 else 0.0
+        else:
+            d = 0.0
+        ratio[j] = (f[ib[0]] + (k + d) * df) / f_ref[j]
+    good = (conf >= min_confidence) & np.isfinite(ratio)
+    n_in = int(np.count_nonzero(inside))
+    frac = float(good.sum() / n_in) if n_in else 0.0
+    if frac < min_fraction or good.sum() < 4:
+        _log.info("refine_speed: order %g on %s confident in %.0f %% of frames; reference kept", order, ch.name, 100 * frac)
+        return ref
+    tg, rg = tf[good], ratio[good]
+    if tg[-1] - tg[0] > 2 * smoothing_s:
+        spl = _smooth_spline(tg, rg, smoothing_s)
+        corr = spl(np.clip(ref.t, tg[0], tg[-1]))
+    else:
+        corr = np.full(ref.t.size, float(np.median(rg)))
+    params = dict(ref.params)
+    params.update(refined_on={"channel": ch.name, "order": order, "rel_band": rel_band, "frame_s": nperseg / ch.fs,
+                              "min_confidence": min_confidence, "confident_fraction": frac,
+                              "median_correction": float(np.median(rg)), "reference_source": ref.source})
+    return SpeedReference(ref.t, ref.wheel_hz * corr, ref.wheel_radius_m, "speed+vibration", ref.confidence,
+                          ref.segments, params)
 
 
 def _ridge(score: NDArray[np.float64], jump: int) -> NDArray[np.int64]:
