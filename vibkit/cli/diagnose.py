@@ -30,6 +30,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--png", metavar="DIR", help="write before/after and residual-map figures into DIR")
     p.add_argument("--max-terms", type=int, default=3, help="most physics terms to add (default 3)")
     p.add_argument("--alpha", type=float, default=0.01, help="false-alarm probability of a ridge per map")
+    p.add_argument("--no-refit-levels", dest="calibrate_levels", action="store_false",
+                   help="do not refit the levels of the model's terms (line amplitudes, mode participation) after the findings")
     add_force(p)
     p.set_defaults(func=run)
 
@@ -51,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
         if tty or args.verbose:
             print(f"vibkit diagnose: {msg}", file=sys.stderr)
 
-    res = diagnose(recs, cfg, max_terms=args.max_terms, alpha=args.alpha, progress=say)
+    res = diagnose(recs, cfg, max_terms=args.max_terms, alpha=args.alpha, calibrate_levels=args.calibrate_levels,
+                   progress=say)
     if args.write_config:
         write_config(res.config_after, args.write_config, overwrite=args.force)
         print(f"wrote {args.write_config}", file=sys.stderr)
@@ -87,4 +90,8 @@ def run(args: argparse.Namespace) -> int:
         for i, f in enumerate(res.findings, 1):
             print(f"{i}. {f.physics} {dict(f.parameters)} (misfit after {f.misfit_after:.2f})")
             print(f"   {f.evidence}")
+        cal = res.calibration
+        if cal is not None and cal.changes:
+            print(f"levels refitted ({len(cal.changes)}): misfit {res.misfit_findings:.2f} -> {cal.misfit:.2f} dB^2; "
+                  + ", ".join(f"{c['parameter']} {c['ratio_db']:+.1f} dB" for c in cal.changes if c["ratio_db"] is not None))
     return 0

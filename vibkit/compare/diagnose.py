@@ -22,6 +22,7 @@ from ..config import ModelConfig, dumps_config
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Recording
+from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
 from .naming import candidates_for, order_scale, torque_candidates
@@ -77,6 +78,7 @@ class DiagnosisResult:
     unexplained: tuple[MismatchComponent, ...]  # significant components left without an accepted term
     n_simulations: int
     params: Mapping[str, object] = field(default_factory=dict)
+    calibration: Calibration | None = None  # the levels of every term refitted after the last finding
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
@@ -91,7 +93,13 @@ class DiagnosisResult:
         return {"misfit_before": self.misfit_before, "misfit_after": self.misfit_after,
                 "findings": [f.to_json() for f in self.findings], "model_config": self.model_config,
                 "unexplained": [m.describe() for m in self.unexplained], "n_simulations": self.n_simulations,
+                "calibration": self.calibration.to_json() if self.calibration is not None else None,
                 "recordings": [c.source for c in self.before]}
+
+    @property
+    def misfit_findings(self) -> float:
+        """Misfit with the findings added, before the levels were refitted (that of the last finding)."""
+        return self.findings[-1].misfit_after if self.findings else self.misfit_before
 
     def to_frame(self) -> pd.DataFrame:
         import pandas as pd
@@ -121,7 +129,8 @@ def check_recordings(recordings: Sequence[Recording], config: ModelConfig) -> No
 
 def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *, simulator: Simulator | None = None,
              speeds: Sequence[SpeedReference] | None = None, max_terms: int = 3, max_simulations: int = 24, alpha: float = 0.01, min_improvement: float = 0.02,
-             progress: Callable[[str], None] | None = None, **compare_options: Any) -> DiagnosisResult:
+             calibrate_levels: bool = True, progress: Callable[[str], None] | None = None,
+             **compare_options: Any) -> DiagnosisResult:
     """Locate where `config`'s model and the recording(s) disagree, name and add the missing physics, refit.
 
     Parameters
@@ -142,6 +151,10 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         False-alarm probability of a ridge per map (see :func:`locate`).
     min_improvement : float
         Relative misfit decrease a term must bring to be accepted.
+    calibrate_levels : bool
+        After the last finding, refit the levels of every term of the model (line amplitudes, mode
+        participation per channel; :func:`vibkit.compare.calibrate.calibrate`), kept only when it
+        lowers the misfit. The findings are judged before it; `misfit_after` includes it.
     progress : callable, optional
         Called with a short message at each step.
     **compare_options
@@ -172,12 +185,13 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     say("simulating the starting model")
     before, mis0, n = run(config)
     n_sims += n
-    first_components = locate(before, alpha=alpha)
     cfg, cur, mis = config, before, mis0
+    start = cur
+    first_components = locate(cur, alpha=alpha)
     findings: list[Finding] = []
     handled: list[MismatchComponent] = []
     for _ in range(max_terms):
-        comps = first_components if cur is before else locate(cur, alpha=alpha)
+        comps = first_components if cur is start else locate(cur, alpha=alpha)
         scale = order_scale(cur)
         queue = []
         tq = torque_candidates(cfg, cur)  # evidence across recordings at different torques comes first
@@ -237,11 +251,22 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         handled.append(comp)
         cfg, cur, mis = best.config, best.comparisons, best.misfit
         say(f"added {best.candidate.physics}: misfit {best.misfit:.2f}")
-    left = locate(cur, alpha=alpha) if cur is not before else first_components
+    cal = None
+    if calibrate_levels:
+        # last, the levels of every term (the known ones and those added) are refitted together: the
+        # findings above were judged on the model as given, the written config gets the refitted levels
+        say("refitting the levels of the model's terms")
+        cal = calibrate(cfg, cur, run, misfit=mis)
+        n_sims += cal.n_simulations
+        if cal.changes:
+            cfg, cur, mis = cal.config, cal.comparisons, cal.misfit
+            say(f"refitted {len(cal.changes)} levels: misfit {mis:.2f}")
+    left = locate(cur, alpha=alpha) if cur is not start else first_components
     unexplained = tuple(m for m in left if m.sign == "excess")
     return DiagnosisResult(tuple(findings), mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
                            params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha,
-                                       min_improvement=min_improvement, **compare_options))
+                                       min_improvement=min_improvement, calibrate_levels=calibrate_levels,
+                                       **compare_options), calibration=cal)
 
 
 def _misfit(comparisons: Sequence[Comparison]) -> float:

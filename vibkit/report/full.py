@@ -223,8 +223,17 @@ def _diagnosis_sections(diagnosis: Any) -> list[Section]:
         figs.append((f"Finding {i + 1} ({f.physics}): measurement vs model before and after",
                      _fig(plot_before_after, res, finding=i)))
     unexplained = [{"component": m.describe()} for m in res.unexplained]
+    cal = getattr(res, "calibration", None)
+    levels = []
+    if cal is not None and cal.changes:
+        paras.append(f"After the findings, the levels of the model's terms (line amplitudes, mode participation per "
+                     f"channel) were refitted: misfit {res.misfit_findings:.3g} → {cal.misfit:.3g}. The findings were "
+                     "judged before this refit, on the model as given.")
+        levels = [{"parameter": c["parameter"], "before": c["before"], "after": c["after"], "change (dB)": c["ratio_db"]}
+                  for c in cal.changes]
     return [Section("Diagnosis: model versus measurement", paras,
-                    tables=(("Findings (ordered by evidence)", rows), ("Significant mismatch left unexplained", unexplained)),
+                    tables=(("Findings (ordered by evidence)", rows), ("Levels refitted", levels),
+                            ("Significant mismatch left unexplained", unexplained)),
                     figures=figs, status="ok" if not res.unexplained else "warn"),
             Section("Improved model config", ("Load it with --config to reproduce misfit_after.",), code=res.model_config)]
 
