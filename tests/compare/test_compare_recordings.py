@@ -65,7 +65,8 @@ def _check(physics: str, p: dict, truth: dict) -> None:
         assert hi - lo == pytest.approx(t["mode_hz_at_500_1500"][1] - t["mode_hz_at_500_1500"][0], abs=15.0)  # 3 bins
 
 
-XFAIL = pytest.mark.xfail(strict=True, reason="model vs generator level mismatch masks the effect (see module docstring)")
+XFAIL = pytest.mark.xfail(strict=True, reason="the 830 Hz mode adds 4-7 dB where the model's anti-resonance is already "
+                           "4-5 dB off the generator's without it (docs/diagnose.md section 8)")
 
 CASES = [
     pytest.param(["concealed_polygon"], id="polygon"),
@@ -88,6 +89,8 @@ def test_concealed_physics_is_the_first_finding(names) -> None:
     assert first.physics == truth["physics"], first.evidence
     _check(first.physics, dict(first.parameters), truth)
     assert res.misfit_after < res.misfit_before
+    if first.physics != "torque_dependent_stiffness":  # its evidence lies across recordings, not in one ridge
+        assert first.local_misfit_after < 0.5 * first.local_misfit_before, (first.local_misfit_before, first.local_misfit_after)
 
 
 @pytest.mark.parametrize("name", ["control_cruise", "control_runup"])
@@ -112,3 +115,20 @@ def test_gains_x2_and_radius_error_give_no_false_finding(name) -> None:
     assert set(got) <= set(base) | {truth["physics"]}, got  # nothing new appears
     if truth["physics"] != "none":
         assert got[:1] == [truth["physics"]]
+
+
+def test_speed_channel_is_refined_and_drives_the_model() -> None:
+    """concealed_mode has only a 1 km/h GPS-like speed channel: compare corrects it on the mesh order and
+    drives the model with the corrected reference, so measured and modelled mesh lines share an order bin."""
+    import numpy as np
+
+    from vibkit.compare import compare
+
+    recs, cfg, _ = _case(["concealed_mode"])
+    cmp = compare(recs[0], cfg)
+    assert cmp.speed.source == "speed+vibration"
+    assert cmp.speed.params["refined_on"]["order"] == cfg.drivetrain.gear_teeth
+    for c in cmp.channels:
+        near = np.abs(c.orders - cfg.drivetrain.gear_teeth) <= 1.0
+        pm, ps = np.nanmean(c.measured_o[:, near], axis=0), np.nanmean(c.model_o[:, near], axis=0)
+        assert abs(int(np.argmax(pm)) - int(np.argmax(ps))) <= 1, c.channel

@@ -473,7 +473,7 @@ def test_single_channel_fast_path_equals_the_mcap_reader(compression: str, tmp_p
         window = np.concatenate([b.data for b in st.iter_blocks(name, t0=0.3, t1=0.7)])
     theirs = []
     with path.open("rb") as fh:
-        for _s, ch, msg in make_reader(fh, validate_crcs=True).iter_messages(topics=[f"/vibkit/{name}"]):
+        for _s, _ch, msg in make_reader(fh, validate_crcs=True).iter_messages(topics=[f"/vibkit/{name}"]):
             theirs.append(np.frombuffer(msg.data, dtype=ours.dtype, offset=24))
     np.testing.assert_array_equal(ours, np.concatenate(theirs))
     np.testing.assert_array_equal(window, rec[name].slice_time(0.3, 0.7).data)
