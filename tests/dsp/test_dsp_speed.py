@@ -215,3 +215,20 @@ def test_refine_speed_keeps_the_reference_without_the_order() -> None:
     assert refine_speed(coarse, noise, order=85.0) is coarse
     with pytest.raises(ParameterError, match="rel_band"):
         refine_speed(coarse, noise, order=85.0, rel_band=0.5)
+
+
+def test_refine_speed_bridges_frames_without_the_order() -> None:
+    """The mesh line absent for 4 s in the middle (coasting with no torque): the correction is carried
+    across the gap and the result stays within 0.05 % of the truth where the line is seen."""
+    truth = runup_profile(150.0, 250.0, 20.0, wheel_radius_m=R)
+    acc, _ = order_locked(truth, {85.0: 1.0}, fs=5120.0, noise_rms=0.5, seed=6)
+    v = acc.values.copy()
+    t = np.arange(v.size) / acc.fs
+    gap = (t > 8.0) & (t < 12.0)
+    v[gap] = np.random.default_rng(7).normal(0, 0.5, int(gap.sum()))
+    coarse = speed_from_channel(speed_channel(truth, fs=10.0), wheel_radius_m=R * 0.997)
+    ref = refine_speed(coarse, acc.with_values(v), order=85.0)
+    assert ref.source == "speed+vibration"
+    seen = ((ref.t > 1.0) & (ref.t < 7.5)) | ((ref.t > 12.5) & (ref.t < 19.0))
+    assert np.median(np.abs(_rel_err(ref, truth)[seen])) < 5e-4
+    assert np.all(np.isfinite(ref.wheel_hz))

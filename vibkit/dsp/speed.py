@@ -715,11 +715,12 @@ def refine_speed(ref: SpeedReference, ch: Channel, *, order: float, rel_band: fl
         _log.info("refine_speed: order %g on %s confident in %.0f %% of frames; reference kept", order, ch.name, 100 * frac)
         return ref
     tg, rg = tf[good], ratio[good]
+    corr = np.full(ref.t.size, float(np.median(rg)))
     if tg[-1] - tg[0] > 2 * smoothing_s:
-        spl = _smooth_spline(tg, rg, smoothing_s)
-        corr = spl(np.clip(ref.t, tg[0], tg[-1]))
-    else:
-        corr = np.full(ref.t.size, float(np.median(rg)))
+        try:  # knots every smoothing_s; an interval without confident frames makes the fit singular
+            corr = _smooth_spline(tg, rg, smoothing_s)(np.clip(ref.t, tg[0], tg[-1]))
+        except (ValueError, np.linalg.LinAlgError):
+            corr = np.interp(ref.t, tg, rg)
     params = dict(ref.params)
     params.update(refined_on={"channel": ch.name, "order": order, "rel_band": rel_band, "frame_s": nperseg / ch.fs,
                               "min_confidence": min_confidence, "confident_fraction": frac,
