@@ -5,7 +5,8 @@ mismatch components; for the strongest component that has candidates, fit each c
 and keep the one that lowers the misfit most (the others are named in the evidence as ruled out);
 a term is accepted only when the misfit falls and the component's ridge is no longer significant
 or has lost at least half its evidence. Stop when no significant component with a candidate
-remains, after `max_terms` terms, or when the simulation budget is spent.
+remains, after `max_terms` terms, or when the simulation budget is spent. Last, the levels of every
+term (line amplitudes, mode participation per channel) are refitted (vibkit.compare.calibrate).
 """
 
 from __future__ import annotations
@@ -185,13 +186,12 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     say("simulating the starting model")
     before, mis0, n = run(config)
     n_sims += n
+    first_components = locate(before, alpha=alpha)
     cfg, cur, mis = config, before, mis0
-    start = cur
-    first_components = locate(cur, alpha=alpha)
     findings: list[Finding] = []
     handled: list[MismatchComponent] = []
     for _ in range(max_terms):
-        comps = first_components if cur is start else locate(cur, alpha=alpha)
+        comps = first_components if cur is before else locate(cur, alpha=alpha)
         scale = order_scale(cur)
         queue = []
         tq = torque_candidates(cfg, cur)  # evidence across recordings at different torques comes first
@@ -261,7 +261,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         if cal.changes:
             cfg, cur, mis = cal.config, cal.comparisons, cal.misfit
             say(f"refitted {len(cal.changes)} levels: misfit {mis:.2f}")
-    left = locate(cur, alpha=alpha) if cur is not start else first_components
+    left = locate(cur, alpha=alpha) if cur is not before else first_components
     unexplained = tuple(m for m in left if m.sign == "excess")
     return DiagnosisResult(tuple(findings), mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
                            params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha,
