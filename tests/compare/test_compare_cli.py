@@ -65,3 +65,17 @@ def test_missing_response_channel_exits_2_with_one_line(polygon_case, tmp_path, 
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "[channels] response names channel 'GB_X', which the recording lacks" in err[0]
+
+
+def test_diagnose_json_reports_the_level_refit_and_it_can_be_switched_off(polygon_case, capsys) -> None:
+    rec, cfg = polygon_case
+    assert main(["diagnose", str(rec), "--config", str(cfg), "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    cal = js["calibration"]
+    assert cal is not None and cal["misfit"] >= js["misfit_after"] - 1e-12
+    for c in cal["changes"]:
+        assert set(c) == {"parameter", "before", "after", "ratio_db"} and c["before"] > 0 and c["after"] > 0
+    assert main(["diagnose", str(rec), "--config", str(cfg), "--json", "--no-refit-levels"]) == 0
+    off = json.loads(capsys.readouterr().out)
+    assert off["calibration"] is None
+    assert off["misfit_after"] == pytest.approx(off["findings"][-1]["misfit_after"])
