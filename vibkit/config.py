@@ -13,6 +13,7 @@ here and validated by :mod:`vibkit.model` (which owns those parameters).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import sys
 from collections.abc import Mapping, Sequence
@@ -36,6 +37,7 @@ __all__ = [
     "ModeSpec",
     "ModelConfig",
     "Structure",
+    "TransferSpec",
     "dumps_config",
     "load_config",
     "parse_config",
@@ -196,6 +198,47 @@ class Structure:
 
 
 @dataclass(frozen=True, slots=True)
+class TransferSpec:
+    """A measured correction of one response channel's transfer path, applied to the model's output.
+
+    ``gain_db`` at ``freq_hz`` (linear interpolation, held flat beyond the ends) multiplies the
+    amplitude of the part of the simulated channel that `path` excites; ``path = "rail"``: the
+    broadband response to the rail irregularity (vibkit.compare.transfer) through the [[modes]] named
+    in `modes` (those the curve was measured with; empty: every mode), so that a mode added later is
+    not distorted by a correction measured without it. `reference` names the recording it came from.
+    """
+
+    channel: str
+    freq_hz: tuple[float, ...]
+    gain_db: tuple[float, ...]
+    path: Literal["rail"] = "rail"
+    reference: str = ""
+    modes: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        where = f"[[transfer]] {self.channel!r}"
+        if not isinstance(self.channel, str) or not self.channel:
+            raise ConfigError(f"[[transfer]]: channel={self.channel!r} must name a response channel")
+        if self.path != "rail":
+            raise ConfigError(f"{where}: path={self.path!r} must be 'rail' (the rail-excited broadband)")
+        f, g = tuple(self.freq_hz), tuple(self.gain_db)
+        if len(f) < 2 or len(f) != len(g):
+            raise ConfigError(f"{where}: freq_hz and gain_db must be lists of equal length >= 2 "
+                              f"(got {len(f)} and {len(g)})")
+        for name, vals in (("freq_hz", f), ("gain_db", g)):
+            for v in vals:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise ConfigError(f"{where}: {name} holds {v!r}; every value must be a finite number")
+        if f[0] < 0 or any(b <= a for a, b in itertools.pairwise(f)):
+            raise ConfigError(f"{where}: freq_hz must be >= 0 and strictly increasing")
+        object.__setattr__(self, "freq_hz", tuple(float(v) for v in f))
+        object.__setattr__(self, "gain_db", tuple(float(v) for v in g))
+        if isinstance(self.modes, str) or not all(isinstance(m, str) for m in self.modes):
+            raise ConfigError(f"{where}: modes must be a list of [[modes]] names")
+        object.__setattr__(self, "modes", tuple(self.modes))
+
+
+@dataclass(frozen=True, slots=True)
 class ModelConfig:
     """A whole config file: drivetrain, channel roles, known modes, excitations, structure, model."""
 
@@ -205,6 +248,7 @@ class ModelConfig:
     excitations: Excitations = field(default_factory=Excitations)
     structure: Structure = field(default_factory=Structure)
     model: Mapping[str, Any] = field(default_factory=dict)  # validated by vibkit.model
+    transfer: tuple[TransferSpec, ...] = ()  # measured transfer-path corrections (vibkit.compare.transfer)
     source: str = ""  # file it was loaded from (not written back)
     # "table.key" of every key the file gave explicitly (an analysis that needs e.g. the teeth counts
     # can insist that they were given rather than defaulted); not written back
@@ -221,7 +265,7 @@ class ModelConfig:
 
 
 # -- parsing ---------------------------------------------------------------------------------------
-_TOP = ("drivetrain", "channels", "modes", "excitations", "structure", "model")
+_TOP = ("drivetrain", "channels", "modes", "excitations", "structure", "model", "transfer")
 
 
 def _build(cls: type, table: Mapping[str, Any], where: str) -> Any:
@@ -294,9 +338,27 @@ def _parse_config(data: Mapping[str, Any], source: str) -> ModelConfig:
     model = data.get("model", {})
     if not isinstance(model, Mapping):
         raise ConfigError(f"{where}: [model] must be a table")
+    transfer_raw = data.get("transfer", [])
+    if not isinstance(transfer_raw, list):
+        raise ConfigError(f"{where}: transfer must be an array of tables [[transfer]]")
+    transfer = []
+    for i, t in enumerate(transfer_raw):
+        if not isinstance(t, Mapping) or "channel" not in t:
+            raise ConfigError(f"{where} [[transfer]] #{i + 1}: missing key 'channel'")
+        tw = f"{where} [[transfer]] {t['channel']!r}"
+        for key in ("freq_hz", "gain_db", "modes"):
+            if key not in t and key != "modes":
+                raise ConfigError(f"{tw}: missing key {key!r}")
+            if key in t and not isinstance(t[key], list):
+                raise ConfigError(f"{tw}: {key} must be a list of numbers")
+        transfer.append(_build(TransferSpec, t, tw))
+    seen = [t.channel for t in transfer]
+    for ch in seen:
+        if seen.count(ch) > 1:
+            raise ConfigError(f"{where} [[transfer]]: channel {ch!r} appears {seen.count(ch)} times; give one curve per channel")
     given = frozenset(f"{t}.{k}" for t in ("drivetrain", "channels", "excitations", "structure", "model")
                       for k in data.get(t, {}))
-    return ModelConfig(drivetrain, chmap, tuple(modes), excitations, structure, dict(model), source, given)
+    return ModelConfig(drivetrain, chmap, tuple(modes), excitations, structure, dict(model), tuple(transfer), source, given)
 
 
 def load_config(path: str | Path | None = None) -> ModelConfig:
@@ -372,6 +434,11 @@ def dumps_config(cfg: ModelConfig) -> str:
         for k, v in cfg.model.items():
             if isinstance(v, Mapping):
                 out += [*_table_lines(f"model.{k}", v), ""]
+    for t in cfg.transfer:
+        out.append("[[transfer]]")
+        for k, v in dataclasses.asdict(t).items():
+            out.append(f"{_key(k)} = {_toml_value(v)}")
+        out.append("")
     return "\n".join(out)
 
 

@@ -686,6 +686,8 @@ def simulate(
         raise ParameterError(f"template must be a Recording, got {type(template).__name__}")
     if not (isinstance(fs_out, (int, float)) and math.isfinite(fs_out) and fs_out > 0):
         raise ParameterError(f"{fs_out=} must be a finite rate > 0 Hz")
+    if config.transfer:
+        return _simulate_with_transfer(config, profile, fs_out=fs_out, template=template, seed=seed, progress=progress)
     params = model_params(config)
     model = build_model(config, params)
     specs = _output_specs(config, profile, float(fs_out), template, params)
@@ -791,3 +793,29 @@ def simulate(
             }
         )
     return Recording(tuple(channels), meta)
+
+
+def _simulate_with_transfer(config: ModelConfig, profile: OperatingProfile, *, fs_out: float, template: Recording | None,
+                            seed: int, progress: Callable[[float], None] | None) -> Recording:
+    """The model with its ``[[transfer]]`` corrections: full and rail-only runs, superposed (vibkit.model.transfer)."""
+    from .transfer import apply_transfer, check_transfer, rail_only
+
+    check_transfer(config)
+    base = config.replace(transfer=())
+
+    def part(lo: float) -> Callable[[float], None] | None:
+        return None if progress is None else (lambda f: progress(lo + 0.5 * f))
+
+    full = simulate(base, profile, fs_out=fs_out, template=template, seed=seed, progress=part(0.0))
+    through = sorted({m for t in config.transfer for m in t.modes})
+    names = {x.name for x in base.modes}
+    missing = [m for m in through if m not in names]
+    if missing:
+        log.info("[[transfer]] was measured through mode(s) %s, which the config no longer has", ", ".join(missing))
+    rail = simulate(rail_only(base, [m for m in through if m in names]), profile, fs_out=fs_out, template=template,
+                    seed=seed, progress=part(0.5))
+    out = apply_transfer(config.transfer, full, rail)
+    refs = sorted({t.reference for t in config.transfer if t.reference})
+    return out.with_metadata(model_config=dumps_config(config),
+                             model_transfer=",".join(t.channel for t in config.transfer)
+                             + (f" (from {', '.join(refs)})" if refs else ""))
