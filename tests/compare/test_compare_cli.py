@@ -79,3 +79,36 @@ def test_diagnose_json_reports_the_level_refit_and_it_can_be_switched_off(polygo
     off = json.loads(capsys.readouterr().out)
     assert off["calibration"] is None
     assert off["misfit_after"] == pytest.approx(off["findings"][-1]["misfit_after"])
+
+
+def test_diagnose_with_a_reference_run_keeps_the_transfer_curves(polygon_case, tmp_path, capsys) -> None:
+    """--reference: a healthy run of the same vehicle (no polygon, another rail) calibrates the rail paths
+    first; the polygon is still the finding, and the written config (with [[transfer]]) reproduces misfit_after."""
+    from vibkit.compare import compare
+    from vibkit.io import load
+
+    rec, cfg = polygon_case
+    base = load_config(cfg)
+    prof = model.OperatingProfile.synthetic(duration_s=10.0, v_max_kmh=300.0)
+    healthy = model.simulate(base, prof, fs_out=10_000.0, seed=11).with_metadata(source_file="healthy.mcap")
+    store.write(healthy, tmp_path / "healthy.mcap")
+    out_cfg = tmp_path / "improved.toml"
+    rc = main(["diagnose", str(rec), "--config", str(cfg), "--reference", str(tmp_path / "healthy.mcap"),
+               "--json", "--write-config", str(out_cfg), "--report", str(tmp_path / "r.html")])
+    assert rc == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["reference"] and "healthy.mcap" in js["reference"][0]
+    f = js["findings"][0]
+    assert f["physics"] == "wheel_polygonization" and f["parameters"]["orders"] == [20]
+    back = load_config(out_cfg)
+    assert {t.channel for t in back.transfer} == {"GB_Z", "GB_Y", "AB_Z"}
+    assert compare(load(rec), back).misfit == pytest.approx(js["misfit_after"], rel=1e-6)
+    html = (tmp_path / "r.html").read_text()
+    assert "calibrated on the reference run(s)" in html and "Rail-path correction per channel" in html
+
+
+def test_reference_config_without_reference_is_refused(polygon_case, capsys) -> None:
+    rec, cfg = polygon_case
+    assert main(["diagnose", str(rec), "--config", str(cfg), "--reference-config", str(cfg)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--reference-config needs --reference" in err[0]

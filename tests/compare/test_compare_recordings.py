@@ -66,7 +66,10 @@ def _check(physics: str, p: dict, truth: dict) -> None:
 
 
 XFAIL = pytest.mark.xfail(strict=True, reason="the 830 Hz mode adds 4-7 dB where the model's anti-resonance is already "
-                           "4-5 dB off the generator's without it (docs/diagnose.md section 8)")
+                           "4-5 dB off the generator's without it; calibrated on control_cruise it is located "
+                           "(test_compare_transfer.py) but not fitted: a housing mode added to the built-in model is "
+                           "driven mostly by the mesh, so its rail-excited level cannot be reached without a 10-20 dB "
+                           "error on the mesh line (docs/diagnose.md section 8)")
 
 CASES = [
     pytest.param(["concealed_polygon"], id="polygon"),

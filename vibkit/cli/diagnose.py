@@ -30,6 +30,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--png", metavar="DIR", help="write before/after and residual-map figures into DIR")
     p.add_argument("--max-terms", type=int, default=3, help="most physics terms to add (default 3)")
     p.add_argument("--alpha", type=float, default=0.01, help="false-alarm probability of a ridge per map")
+    p.add_argument("--reference", metavar="REF", action="append", default=[],
+                   help="a reference run the model should explain (same vehicle and sensors, without the suspected "
+                        "effect): the model's rail transfer paths are calibrated on it first (repeatable; curves "
+                        "averaged); the written config keeps the [[transfer]] curves")
+    p.add_argument("--reference-config", metavar="R.toml",
+                   help="model config of the reference run(s) when it differs from --config")
     p.add_argument("--no-refit-levels", dest="calibrate_levels", action="store_false",
                    help="do not refit the levels of the model's terms (line amplitudes, mode participation) after the findings")
     add_force(p)
@@ -38,15 +44,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..compare import diagnose
-    from ..config import write_config
+    from ..config import load_config, write_config
+    from ..errors import ParameterError
     from ..io.atomic import check_output
 
     cfg = config_from(args)
-    sources = tuple(Path(f) for f in args.file) + ((Path(args.config),) if args.config else ())
+    ref_cfg = load_config(args.reference_config) if args.reference_config else None
+    if ref_cfg is not None and not args.reference:
+        raise ParameterError("--reference-config needs --reference REF")
+    sources = (tuple(Path(f) for f in (*args.file, *args.reference)) + ((Path(args.config),) if args.config else ())
+               + ((Path(args.reference_config),) if args.reference_config else ()))
     for out in (args.write_config, args.report, None if args.json in (None, "-") else args.json):
         if out:  # every output is checked before the (long) diagnosis runs
             check_output(Path(out), overwrite=args.force, sources=sources)
     recs = [open_recording(f, args.format, fs=args.fs) for f in args.file]
+    refs = [open_recording(f, args.format, fs=args.fs) for f in args.reference]
     tty = sys.stderr.isatty()
 
     def say(msg: str) -> None:
@@ -54,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"vibkit diagnose: {msg}", file=sys.stderr)
 
     res = diagnose(recs, cfg, max_terms=args.max_terms, alpha=args.alpha, calibrate_levels=args.calibrate_levels,
-                   progress=say)
+                   reference=refs or None, reference_config=ref_cfg, progress=say)
     if args.write_config:
         write_config(res.config_after, args.write_config, overwrite=args.force)
         print(f"wrote {args.write_config}", file=sys.stderr)
@@ -84,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
         emit_json(res.to_json(), args.json, force=args.force)
     else:
         names = ", ".join(args.file)
+        if refs:
+            print(f"rail transfer paths calibrated on {', '.join(args.reference)}")
         print(f"{names}: misfit {res.misfit_before:.2f} -> {res.misfit_after:.2f} dB^2")
         if not res.findings:
             print("no finding: the model explains the recording within its significance")

@@ -2,7 +2,10 @@
 
 - :func:`compare` drives the model with a recording's own speed and torque and builds, per response
   channel, speed x frequency and speed x order maps of both with the significance of every cell;
-- :func:`locate` turns significant residual into mismatch components (order-locked or fixed ridges);
+- :func:`calibrate_transfer` calibrates the model's rail transfer paths on a reference run
+  (``[[transfer]]`` curves) so that what differs from that run stands out;
+- :func:`locate` turns significant residual into mismatch components (order-locked or fixed ridges,
+  broad fixed-frequency humps);
 - :func:`candidates_for` names a component with a physics term of the vocabulary and its evidence;
 - :func:`diagnose` adds the best-supported term, refits, looks again (greedy) and reports the misfit
   before and after with the improved config.
@@ -13,6 +16,7 @@ from .fit import FitResult, apply_term, fit_mode_shape
 from .mismatch import MismatchComponent, components_frame, locate
 from .naming import PHYSICS, Candidate, candidates_for, order_scale
 from .overlay import ChannelComparison, Comparison, compare, response_channels, simulate_like
+from .transfer import calibrate_transfer, estimate_transfer
 
 __all__ = [
     "PHYSICS",
@@ -24,11 +28,13 @@ __all__ = [
     "FitResult",
     "MismatchComponent",
     "apply_term",
+    "calibrate_transfer",
     "candidates_for",
     "check_recordings",
     "compare",
     "components_frame",
     "diagnose",
+    "estimate_transfer",
     "fit_mode_shape",
     "locate",
     "order_scale",

@@ -11,6 +11,7 @@ term (line amplitudes, mode participation per channel) are refitted (vibkit.comp
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -95,7 +96,8 @@ class DiagnosisResult:
                 "findings": [f.to_json() for f in self.findings], "model_config": self.model_config,
                 "unexplained": [m.describe() for m in self.unexplained], "n_simulations": self.n_simulations,
                 "calibration": self.calibration.to_json() if self.calibration is not None else None,
-                "recordings": [c.source for c in self.before]}
+                "recordings": [c.source for c in self.before],
+                "reference": list(self.params.get("reference", ()))}
 
     @property
     def misfit_findings(self) -> float:
@@ -130,7 +132,8 @@ def check_recordings(recordings: Sequence[Recording], config: ModelConfig) -> No
 
 def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *, simulator: Simulator | None = None,
              speeds: Sequence[SpeedReference] | None = None, max_terms: int = 3, max_simulations: int = 24, alpha: float = 0.01, min_improvement: float = 0.02,
-             calibrate_levels: bool = True, progress: Callable[[str], None] | None = None,
+             calibrate_levels: bool = True, reference: Recording | Sequence[Recording] | None = None,
+             reference_config: ModelConfig | None = None, progress: Callable[[str], None] | None = None,
              **compare_options: Any) -> DiagnosisResult:
     """Locate where `config`'s model and the recording(s) disagree, name and add the missing physics, refit.
 
@@ -152,6 +155,14 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         False-alarm probability of a ridge per map (see :func:`locate`).
     min_improvement : float
         Relative misfit decrease a term must bring to be accepted.
+    reference : Recording or sequence of Recording, optional
+        Reference run(s) the model should explain (a control run of the same vehicle and sensors): the
+        model's rail-excited transfer paths are calibrated on them first
+        (:func:`vibkit.compare.transfer.calibrate_transfer`), so that a mismatch hidden in the model's
+        broadband error stands out. The starting model (`config_before`, `misfit_before`) includes it.
+    reference_config : ModelConfig, optional
+        The model of the reference run(s) when it differs from `config` (e.g. its own polygon or
+        tacho); default `config`. Its response channels must include those of `config`.
     calibrate_levels : bool
         After the last finding, refit the levels of every term of the model (line amplitudes, mode
         participation per channel; :func:`vibkit.compare.calibrate.calibrate`), kept only when it
@@ -174,6 +185,11 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         raise ParameterError(f"speeds holds {len(speeds)} references for {len(recs)} recordings")
     known = dict(enumerate(speeds)) if speeds is not None else {}
     n_sims = 0
+    if reference is not None:
+        refs = [reference] if isinstance(reference, Recording) else list(reference)
+        say(f"calibrating the rail transfer paths on {len(refs)} reference run(s)")
+        config = _with_reference(config, refs, reference_config)
+        n_sims += 2 * len(refs)
 
     def run(cfg: ModelConfig) -> tuple[tuple[Comparison, ...], float, int]:
         out = []
@@ -227,7 +243,10 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             # a term is accepted when it lowers the whole misfit AND explains its own component: it must take
             # at least a quarter of the misfit over the component's cells away (a term that only makes the
             # component drop below significance while leaving its cells as wrong as before explains nothing)
-            good = [r for r in results if r.misfit < mis * (1 - min_improvement)
+            # a broad hump lies at the broadband level, mostly below the floor-referenced cells of the misfit:
+            # its own (broadband) local misfit must fall, and the whole misfit must not rise
+            need = mis if comp.width_hz > 0 else mis * (1 - min_improvement)
+            good = [r for r in results if (r.misfit <= need if comp.width_hz > 0 else r.misfit < need)
                     and (r.candidate.physics == "torque_dependent_stiffness"  # cross-recording: no single ridge
                          or local_misfit(comp, r.comparisons) <= 0.75 * loc0)]
             if good:
@@ -266,7 +285,24 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     return DiagnosisResult(tuple(findings), mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
                            params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha,
                                        min_improvement=min_improvement, calibrate_levels=calibrate_levels,
+                                       reference=tuple(sorted({t.reference for t in config.transfer if t.reference})),
                                        **compare_options), calibration=cal)
+
+
+def _with_reference(config: ModelConfig, refs: Sequence[Recording], reference_config: ModelConfig | None) -> ModelConfig:
+    from .transfer import calibrate_transfer
+
+    rcfg = reference_config if reference_config is not None else config
+    missing = [ch for ch in config.channels.response if ch not in rcfg.channels.response]
+    if missing:
+        raise ParameterError(f"reference config {rcfg.source or ''!s} lacks response channel(s) {', '.join(map(repr, missing))} "
+                             "of the config diagnosed")
+    check_recordings(refs, rcfg)
+    cal = calibrate_transfer(refs, rcfg.replace(transfer=()))
+    # the curves correct the paths through the diagnosed config's known modes (a mode added later is not corrected)
+    names = tuple(m.name for m in config.modes)
+    return config.replace(transfer=tuple(dataclasses.replace(t, modes=names) for t in cal.transfer
+                                         if t.channel in config.channels.response))
 
 
 def _misfit(comparisons: Sequence[Comparison]) -> float:
@@ -287,6 +323,19 @@ def local_misfit(comp: MismatchComponent, comparisons: Sequence[Comparison]) -> 
     tot, n = 0.0, 0
     for cmp in comparisons:
         for c in cmp.channels:
+            if comp.width_hz > 0:
+                # a hump: the broadband over its window against the model's broadband (its cells lie below the
+                # floor-referenced signal cells of the misfit)
+                i = int(np.argmin(np.abs(c.frequency_hz - comp.frequency_hz)))
+                w = max(2, round(0.5 * comp.width_hz / float(c.frequency_hz[1] - c.frequency_hz[0])))
+                sl = slice(max(0, i - w), i + w + 1)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    e = 10 * np.log10(c.measured_f[:, sl]) - 10 * np.log10(c.model_f[:, sl])
+                ex = np.broadcast_to(2.0 * c.sigma_db[:, None] ** 2, e.shape)
+                ok = np.isfinite(e)
+                tot += float(np.sum(e[ok] ** 2 - ex[ok]))
+                n += int(ok.sum())
+                continue
             if comp.kind == "order":
                 axis, pm, ps, ref, s1 = c.orders, c.measured_o, c.model_o, c.floor_o, c.sigma_db_o
                 i = int(np.argmin(np.abs(axis - comp.order)))

@@ -154,6 +154,8 @@ def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],
     Without `trial`: the measured excess over the model of `comparisons`; with `trial`: what the
     trial model adds over the model of `comparisons` (to correct for the coupling of the added mode).
     """
+    if comp.width_hz > 0:
+        return _fit_hump(comp, comparisons, trial)
     f0 = comp.frequency_hz
     fs_list, ex_list = [], []
     for k, cmp in enumerate(comparisons):
@@ -191,6 +193,68 @@ def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],
     return fn, zeta
 
 
+def _sdof_power(ff: np.ndarray, fn: float, zeta: float) -> np.ndarray:
+    """|H|^2 of a single-DOF resonance, 1 at a quasi-static frequency (displacement receptance shape)."""
+    r = ff / fn
+    return 1.0 / ((1 - r * r) ** 2 + (2 * zeta * r) ** 2)
+
+
+def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
+              trial: Sequence[Comparison] | None) -> tuple[float, float]:
+    """:func:`fit_mode_shape` for a broad hump: least squares in dB of ``P_top = 10^(c/10) (P_model + A |H|^2 P_ref)``.
+
+    ``P_top`` (the measurement, or the trial model) and ``P_model`` are the speed-medians of their
+    5-column running medians over +-20 % of the hump (lines do not steer the fit); one resonance
+    (f_n, zeta) is shared by the channels, each with its own amplitude A and level offset c (+-3 dB).
+    The fit is in dB so that every frequency of the window counts alike, whatever its level.
+    """
+    from .mismatch import _smooth
+
+    f0 = comp.frequency_hz
+    half_bw = max(0.2 * f0, comp.width_hz)
+    rows = []  # (f, 10 log10 P_top, P_model / P_ref)
+    for k, cmp in enumerate(comparisons):
+        for c in cmp.channels:
+            if c.channel not in comp.channels:
+                continue
+            f = c.frequency_hz
+            sel = (f > f0 - half_bw) & (f < f0 + half_bw)
+            top = c.measured_f if trial is None else trial[k].channel(c.channel).model_f
+            with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                pt = np.nanmedian(_smooth(top[:, sel], 5), axis=0)
+                p0 = np.nanmedian(_smooth(c.model_f[:, sel], 5), axis=0)
+            ok = np.isfinite(pt) & np.isfinite(p0) & (pt > 0) & (p0 > 0)
+            if ok.sum() >= 8:
+                ref = float(np.median(p0[ok]))
+                rows.append((f[sel][ok], 10 * np.log10(pt[ok] / ref), p0[ok] / ref))
+    if not rows:
+        return f0, 0.02
+    z0 = float(np.clip(comp.width_hz / (2 * f0), 0.005, 0.2))
+    n = len(rows)
+
+    def resid(x: np.ndarray) -> np.ndarray:
+        fn, zeta = x[0], x[1]
+        out = []
+        for j, (ff, lt, p0) in enumerate(rows):
+            amp, c = 10 ** x[2 + j], x[2 + n + j]
+            out.append(lt - c - 10 * np.log10(p0 + amp * _sdof_power(ff, fn, zeta) * (2 * zeta) ** 2))
+        return np.concatenate(out)
+
+    # amplitude A is that of the peak (|H|^2 (2 zeta)^2 = 1 at resonance): start from the hump's own excess
+    a0 = math.log10(max(10 ** (comp.excess_db / 10) - 1.0, 0.05))
+    x0 = np.array([f0, z0] + [a0] * n + [0.0] * n)
+    lo = np.array([0.85 * f0, 0.002] + [-4.0] * n + [-3.0] * n)
+    hi = np.array([1.15 * f0, 0.25] + [3.0] * n + [3.0] * n)
+    try:
+        sol = optimize.least_squares(resid, np.clip(x0, lo, hi), bounds=(lo, hi), x_scale="jac")
+    except (ValueError, np.linalg.LinAlgError):
+        return f0, z0
+    fn, zeta = float(sol.x[0]), float(sol.x[1])
+    df = float(rows[0][0][1] - rows[0][0][0]) if rows[0][0].size > 1 else 0.0
+    return fn, max(zeta, 0.5 * df / fn)
+
+
 def default_participation(config: ModelConfig, channel: str) -> float:
     """The model's participation of a new housing mode at `channel` (housing z 1.0, y 0.6, x 0.4; others 0)."""
     try:
@@ -216,6 +280,11 @@ def component_ratio(comp: MismatchComponent, before: Sequence[Comparison], trial
                 p0 = np.nanmax(cb.model_o[:, max(0, i - w): i + w + 1], axis=1)
                 p1 = np.nanmax(ct.model_o[:, max(0, i - w): i + w + 1], axis=1)
                 fl = cb.floor_o[:, i]
+            elif comp.width_hz > 0:  # a hump: its excess broadband power over the trial's, summed over its band
+                r_h = _hump_ratio(comp, cb, ct)
+                if r_h is not None:
+                    out.setdefault(cb.channel, []).append(r_h)
+                continue
             else:
                 i = int(np.argmin(np.abs(cb.frequency_hz - comp.frequency_hz)))
                 w = 1
@@ -230,6 +299,20 @@ def component_ratio(comp: MismatchComponent, before: Sequence[Comparison], trial
             if r.size:
                 out.setdefault(cb.channel, []).extend(r.tolist())
     return {k: float(np.median(v)) for k, v in out.items()}
+
+
+def _hump_ratio(comp: MismatchComponent, before: Any, trial: Any) -> float | None:
+    """(P_meas - P_0) / (P_trial - P_0) summed over the hump's half-power band (line-free broadband levels)."""
+    from .mismatch import _smooth
+
+    f = before.frequency_hz
+    sel = np.abs(f - comp.frequency_hz) <= max(0.5 * comp.width_hz, 2.0 * float(f[1] - f[0]))
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        pm, p0, p1 = (np.nanmedian(_smooth(x[:, sel], 5), axis=0) for x in (before.measured_f, before.model_f, trial.model_f))
+    ex = float(np.nansum(np.clip(pm - p0, 0, None)))
+    add = float(np.nansum(np.clip(p1 - p0, 0, None)))
+    return ex / add if add > 0 and ex > 0 else None
 
 
 def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any], before: Sequence[Comparison],
@@ -250,18 +333,35 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         cmp1, mis1, n = run(cfg1)
         n_sims += n
         best = (cfg1, par1, cmp1, mis1)
+        ratios = component_ratio(comp, before, cmp1)
+
+        def scaled(p_in: dict[str, float], rat: dict[str, float]) -> dict[str, float]:
+            r_all = float(np.median(list(rat.values()))) if rat else 1.0
+            return {ch: round(p0 * math.sqrt(min(max(rat.get(ch, r_all), 1e-4), 1e4)), 4) if ch in rat or p0 else 0.0
+                    for ch, p0 in p_in.items()}
+
+        if ratios and float(np.median(list(ratios.values()))) > 10.0:
+            # the trial added too little to show its own shape (e.g. a transfer path the model gets 20-30 dB
+            # low): bring its level to the measured one first, then read its shape
+            part0 = scaled(part0, ratios)
+            cfg1, par1 = apply_term(config, cand, None, mode, part0)
+            cmp1, mis1b, n = run(cfg1)
+            n_sims += n
+            if mis1b <= best[3]:
+                best = (cfg1, par1, cmp1, mis1b)
+            ratios = component_ratio(comp, before, cmp1)
         # the added mode couples with the drivetrain: correct frequency and damping by what it added in the trial
         fn_sim, z_sim = fit_mode_shape(comp, before, cmp1)
-        fn2 = mode[0] * mode[0] / fn_sim
-        z2 = float(np.clip(mode[1] * mode[1] / z_sim, 0.002, 0.25))
-        ratios = component_ratio(comp, before, cmp1)
-        r_all = float(np.median(list(ratios.values()))) if ratios else 1.0
-        part = {ch: round(p0 * math.sqrt(min(max(ratios.get(ch, r_all), 1e-4), 1e4)), 4) if ch in ratios or p0 else 0.0
-                for ch, p0 in part0.items()}
+        if abs(fn_sim / mode[0] - 1.0) <= 0.1 and 0.002 < z_sim < 0.25:
+            fn2 = mode[0] * mode[0] / fn_sim
+            z2 = float(np.clip(mode[1] * mode[1] / z_sim, 0.002, 0.25))
+        else:  # the trial's own shape could not be read: no coupling correction
+            fn2, z2 = mode
+        part = scaled(part0, ratios)
         cfg2, par2 = apply_term(config, cand, None, (fn2, z2), part)
         cmp2, mis2, n = run(cfg2)
         n_sims += n
-        if mis2 <= mis1:
+        if mis2 <= best[3]:
             best = (cfg2, par2, cmp2, mis2)
         cfg, par, cmps, mis = best
     elif ph in ("wheel_polygonization", "gear_eccentricity", "motor_torque_ripple", "mesh_harmonics"):

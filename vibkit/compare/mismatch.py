@@ -9,10 +9,20 @@ neighbourhood maximum or the floor, so ``E[d] <= 0``). A column counts when Z ex
 normal quantile of ``alpha`` over all columns of the map (Bonferroni). Ridges found in the order map
 and the frequency map of every channel are merged; each keeps both statistics, so the evidence can
 say whether the component is order-locked or fixed in Hz.
+
+A well-damped resonance is not a column but a hump: a few dB over tens of columns, each of which
+stays inside the model-level spread. Humps are found on the speed-median residual ``L_meas - L_model`` of
+the frequency map, running-median smoothed over windows of 5 to 33 columns (a half-power band ``2 zeta f``); the
+null scatter of each smoothing is the robust (MAD) spread of the smoothed residual along the
+channel's own frequency axis, so that a model whose broadband is wrong by a few dB everywhere
+finds no hump, and a hump counts where it exceeds that scatter by the Bonferroni quantile over
+the independent windows of every width (:func:`_humps`).
 """
 
 from __future__ import annotations
 
+import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -55,6 +65,7 @@ class MismatchComponent:
     channels: tuple[str, ...]
     source: str
     levels: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)  # speed_kmh, measured_db, model_db, floor_db
+    width_hz: float = 0.0  # a broad hump: the frequency window it was found over (0: one column)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "levels", MappingProxyType(dict(self.levels)))
@@ -147,6 +158,86 @@ def _ridges(c: ChannelComparison, kind: Literal["order", "frequency"], sign: Lit
     return out
 
 
+HUMP_WIDTHS = (5, 9, 17, 33)  # smoothing windows (frequency columns) of the hump search
+HUMP_MAX_MODEL_OVER_DB = 3.0  # a hump whose centre half holds a model line this far above the model's floor sits on it
+
+
+def _smooth(d: NDArray, w: int) -> NDArray[np.float64]:
+    """Running median of each row of `d` over `w` columns (a line narrower than w/2 columns does not move it)."""
+    from scipy import ndimage
+
+    out = np.full(d.shape, np.nan)
+    for b in range(d.shape[0]):
+        ok = np.isfinite(d[b])
+        if ok.sum() >= w:
+            filled = np.where(ok, d[b], np.median(d[b, ok]))
+            out[b] = np.where(ok, ndimage.median_filter(filled, size=w, mode="nearest"), np.nan)
+    return out
+
+
+def _humps(c: ChannelComparison, alpha: float, source: str) -> list[MismatchComponent]:
+    """Broad fixed-frequency excesses of one channel (see the module docstring)."""
+    _d, lm, ls, lf, axis = _residuals(c, "frequency", "excess")
+    d = lm - ls  # a hump is broadband against the model's broadband (not against a floor wider than itself)
+    n_valid = int(np.isfinite(d).any(axis=0).sum())
+    widths = [w for w in HUMP_WIDTHS if 8 * w <= n_valid]
+    if not widths:
+        return []
+    n_rows = max(1, int(np.sum(np.isfinite(d).any(axis=1))))
+    stat = math.sqrt(2.0) * float(np.nanmedian(c.sigma_db))  # scatter of one cell's difference of two estimates
+    zc = K.bonferroni_z(max(1, round(sum(n_valid / w for w in widths))), alpha)
+    best: list[tuple[float, int, int, float]] = []  # (z, centre column, width, mean excess dB)
+    rows_w: dict[int, NDArray] = {}
+    for w in widths:
+        rows_w[w] = _smooth(d, w)
+        with warnings.catch_warnings():  # columns outside the compared band are NaN in every bin
+            warnings.simplefilter("ignore", RuntimeWarning)
+            # a resonance excited by the broadband rail input shows at every speed: the lower quartile over the
+            # speed bins (a line crossing the window in one bin does not make a hump)
+            sm = np.nanpercentile(rows_w[w], 25, axis=0)
+        fin = np.isfinite(sm)
+        centre = float(np.median(sm[fin]))
+        scale = max(1.4826 * float(np.median(np.abs(sm[fin] - centre))), stat / math.sqrt(w * n_rows))
+        z = (sm - centre) / scale
+        peaks, _ = _signal.find_peaks(np.nan_to_num(z, nan=-np.inf), height=zc, distance=w)
+        best += [(float(z[p]), int(p), w, float(sm[p] - centre)) for p in peaks]
+    best.sort(reverse=True)
+    kept: list[tuple[float, int, int, float]] = []
+    for b in best:  # one hump per location: the width that makes it most significant
+        if all(abs(b[1] - k[1]) > 0.5 * max(b[2], k[2]) for k in kept):
+            kept.append(b)
+    out = []
+    for z, p, w, ex in kept:
+        lo, hi = max(0, p - w // 2), min(axis.size, p + w // 2 + 1)
+        rows = rows_w[w][:, p]  # each speed bin's smoothed residual at the hump
+        observed = np.isfinite(rows)
+        present = observed & (rows > max(1.0, 0.5 * ex))
+        if not present.any():
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            r = np.nanmedian(d[:, lo:hi], axis=0)
+        seg = np.clip(np.nan_to_num(r), 0, None)
+        freq = float(np.sum(axis[lo:hi] * seg) / np.sum(seg)) if seg.sum() > 0 else float(axis[p])
+        fw_p = float(np.nanmedian(c.wheel_hz[present]))
+        vb = c.speed_kmh[present]
+        q = max(1, w // 4)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            model_over = float(np.nanmean((ls[:, p] - lf[:, p])[observed]))
+            line_over = float(np.nanmax(np.nanmean((ls - lf)[observed, max(0, p - q): p + q + 1], axis=0)))
+        if line_over > HUMP_MAX_MODEL_OVER_DB:
+            continue  # the model has a line or a resonance peak there: a line-shape or level mismatch, not a hump
+        levels = {"speed_kmh": c.speed_kmh.copy(), "measured_db": lm[:, p].copy(), "model_db": ls[:, p].copy(),
+                  "floor_db": lf[:, p].copy()}
+        out.append(MismatchComponent(
+            kind="frequency", sign="excess", order=freq / max(fw_p, 1e-9), frequency_hz=freq, z=z, z_other=float("nan"),
+            excess_db=ex, peak_db=float(np.nanmax(r)), speed_kmh=(float(np.min(vb)), float(np.max(vb))),
+            n_bins=int(present.sum()), n_observed=int(observed.sum()), model_above_floor_db=model_over,
+            channels=(c.channel,), source=source, levels=levels, width_hz=float(w * (axis[1] - axis[0]))))
+    return out
+
+
 def _cross_z(comp: MismatchComponent, c: ChannelComparison) -> float:
     """Pooled Z of `comp` read in the other map: along its order (if fixed) or its frequency (if order-locked)."""
     other = "frequency" if comp.kind == "order" else "order"
@@ -169,7 +260,8 @@ def _same(a: MismatchComponent, b: MismatchComponent, tol_rel: float, step_o: fl
     if a.kind == b.kind == "order":
         return abs(a.order - b.order) <= tol_rel * a.order + 2 * step_o
     if a.kind == b.kind == "frequency":
-        return abs(a.frequency_hz - b.frequency_hz) <= max(tol_rel * a.frequency_hz, 6.0)
+        tol = max(tol_rel * a.frequency_hz, 6.0, 0.5 * max(a.width_hz, b.width_hz))
+        return abs(a.frequency_hz - b.frequency_hz) <= tol
     return False
 
 
@@ -218,6 +310,9 @@ def locate(comparisons: Comparison | Sequence[Comparison], *, alpha: float = 0.0
                     for comp in _ridges(c, kind, sign, alpha, cmp.source):  # type: ignore[arg-type]
                         zo = _cross_z(comp, c)
                         found.append(_with(comp, z_other=zo))
+            if "excess" in signs:
+                for comp in _humps(c, alpha, cmp.source):
+                    found.append(_with(comp, z_other=_cross_z(comp, c)))
     # merge over channels (and recordings): keep the strongest, union of channels
     chan_cmps = [c for cmp in comparisons for c in cmp.channels]
     drift = max((c.drift_rel for c in chan_cmps), default=0.0)

@@ -303,13 +303,16 @@ def compare(rec: Recording, config: ModelConfig, *, simulation: Recording | None
         if n not in simulation:
             raise ParameterError(f"simulation lacks response channel {n!r} of {src}")
     dt = config.drivetrain
+    calibrated = {t.channel for t in config.transfer}
     out = []
     for n in names:
+        # a channel whose rail path was calibrated on a reference run keeps the model's broadband as it is
+        # (filling it up to this recording's own floor would absorb what differs from the reference)
         out.append(_compare_channel(rec[n], simulation[n], speed, dt.mesh_order, frame_s=frame_s,
                                     speed_bin_kmh=speed_bin_kmh, max_speed_bins=max_speed_bins,
                                     min_frames=min_frames, max_order=max_order, revs_per_frame=revs_per_frame,
                                     alpha=alpha, f_min_hz=f_min_hz, floor_width_hz=floor_width_hz,
-                                    transfer_octaves=transfer_octaves, source=src))
+                                    transfer_octaves=0.0 if n in calibrated else transfer_octaves, source=src))
     cells = sum(c.n_misfit_cells for c in out)
     misfit = float(sum(c.misfit * c.n_misfit_cells for c in out) / cells) if cells else 0.0
     torque = None

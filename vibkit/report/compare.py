@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["plot_before_after", "plot_order_cut", "plot_overlay_spectrum", "plot_residual_map", "plot_time_traces"]
+__all__ = ["plot_before_after", "plot_order_cut", "plot_overlay_spectrum", "plot_residual_map", "plot_time_traces",
+           "plot_transfer"]
 
 
 def _ax(ax: Any, figsize: tuple[float, float] = (8.0, 4.5)) -> Any:
@@ -172,4 +173,20 @@ def plot_before_after(result: Any, *, finding: int = 0, channel: str | None = No
         ax.set_ylabel(f"PSD (dB re 1 ({cb.unit})²/Hz)")
     ax.set_title(f"{ch}: {f.physics} {dict(f.parameters)}"[:110])
     ax.legend(fontsize=8)
+    return ax
+
+
+def plot_transfer(config: Any, *, ax: Any = None) -> Any:
+    """The ``[[transfer]]`` curves of `config`: correction of the model's rail path per channel (dB over Hz)."""
+    ax = _ax(ax)
+    if not config.transfer:
+        raise ValueError("the config has no [[transfer]] curves")
+    for t in config.transfer:
+        ax.plot(t.freq_hz, t.gain_db, lw=1.0, label=t.channel)
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    refs = sorted({t.reference for t in config.transfer if t.reference})
+    ax.set(xlabel="frequency (Hz)", ylabel="rail-path correction (dB)",
+           title="Rail transfer paths calibrated on " + (", ".join(refs) if refs else "a reference run"))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
     return ax

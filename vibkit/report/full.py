@@ -203,7 +203,7 @@ def _fatigue_sections(rec: Recording, config: ModelConfig, speed: Any, diagnosis
 
 
 def _diagnosis_sections(diagnosis: Any) -> list[Section]:
-    from .compare import plot_before_after, plot_residual_map
+    from .compare import plot_before_after, plot_residual_map, plot_transfer
 
     res = diagnosis
     paras = [f"Misfit (mean squared dB error over the significant cells, see docs/diagnose.md): "
@@ -222,6 +222,13 @@ def _diagnosis_sections(diagnosis: Any) -> list[Section]:
     for i, f in enumerate(res.findings):
         figs.append((f"Finding {i + 1} ({f.physics}): measurement vs model before and after",
                      _fig(plot_before_after, res, finding=i)))
+    refs = res.params.get("reference", ()) if hasattr(res, "params") else ()
+    if refs and res.config_before.transfer:
+        paras.insert(1, f"The model's rail transfer paths were first calibrated on the reference run(s) {', '.join(refs)} "
+                        "(a run the model should explain): the misfits above are of the calibrated model, and the improved "
+                        "config keeps the curves as [[transfer]] tables.")
+        figs.insert(0, ("Rail-path correction per channel measured on the reference run",
+                        _fig(plot_transfer, res.config_before, size=(9.0, 4.0))))
     unexplained = [{"component": m.describe()} for m in res.unexplained]
     cal = getattr(res, "calibration", None)
     levels = []

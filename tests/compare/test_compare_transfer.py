@@ -1,0 +1,133 @@
+"""Transfer-path calibration on a reference run (vibkit.compare.transfer) and broad-hump location.
+
+Analytic truth: a 'measurement' made by the built-in model whose rail path was filtered by a known
+curve (vibkit.model.transfer, another rail realisation) must give that curve back. On the bundled
+recordings: with control_cruise as the reference, the 830 Hz mode concealed in concealed_mode is
+located as a broad fixed-frequency hump on the housing channels, and the generator's counterfactual
+(the same run without the mode) shows no component there.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vibkit.compare import compare, diagnose, locate
+from vibkit.compare.transfer import calibrate_transfer, estimate_transfer
+from vibkit.config import ChannelMap, Excitations, ModelConfig, ModeSpec, TransferSpec, load_config
+from vibkit.errors import ParameterError
+from vibkit.io import load
+from vibkit.model import OperatingProfile, simulate
+
+REC = Path(__file__).resolve().parents[2] / "recordings"
+FS = 5120.0
+F_MODE = 829.79  # recordings/concealed_mode.truth.json
+
+
+def _config() -> ModelConfig:
+    return ModelConfig(channels=ChannelMap(speed="SPEED", response=("GB_Z", "GB_Y")),
+                       modes=(ModeSpec("housing-1", 578.0, 0.02), ModeSpec("housing-3", 927.0, 0.02)),
+                       excitations=Excitations(mesh_harmonics=(1,), pinion_orders=(12.0,), rail_irregularity=True))
+
+
+def _truth_db(f: np.ndarray) -> np.ndarray:
+    return 8.0 * np.exp(-0.5 * ((f - 700.0) / 60.0) ** 2) - 4.0 * (f > 1500.0) + 3.0
+
+
+def test_estimated_curve_is_the_one_the_measurement_was_made_with() -> None:
+    cfg = _config()
+    f = np.fft.rfftfreq(1024, 1 / FS)
+    truth = tuple(TransferSpec(ch, tuple(f), tuple(_truth_db(f))) for ch in cfg.channels.response)
+    prof = OperatingProfile.synthetic(duration_s=8.0, kind="constant", v_max_kmh=220.0)
+    meas = simulate(cfg.replace(transfer=truth), prof, fs_out=FS, seed=7)  # another rail realisation
+    est = estimate_transfer(meas, cfg)
+    assert [t.channel for t in est] == ["GB_Z", "GB_Y"]
+    fw = 220.0 / 3.6 / (2 * np.pi * cfg.drivetrain.wheel_radius_m)
+    lines = (12.0 * cfg.drivetrain.ratio * fw, cfg.drivetrain.gear_teeth * fw)  # the model's own lines: interpolated
+    for t in est:
+        fe, ge = np.asarray(t.freq_hz), np.asarray(t.gain_db)
+        band = (fe > 100) & (fe < 2000) & (np.abs(fe - 1500.0) > 25.0)  # the median window smooths the step
+        for fl in lines:
+            band &= np.abs(fe - fl) > 40.0
+        err = np.abs(ge[band] - _truth_db(fe[band]))
+        assert np.median(err) < 0.5, (t.channel, np.median(err))
+        assert np.quantile(err, 0.9) < 1.0, (t.channel, np.quantile(err, 0.9))
+        assert t.modes == ("housing-1", "housing-3") and t.path == "rail"
+
+
+def test_two_references_are_averaged_in_db() -> None:
+    cfg = _config()
+    prof = OperatingProfile.synthetic(duration_s=4.0, kind="constant", v_max_kmh=220.0)
+    a = simulate(cfg, prof, fs_out=FS, seed=3)
+    b = simulate(cfg, prof, fs_out=FS, seed=4)
+    one = calibrate_transfer(a, cfg).transfer
+    both = calibrate_transfer([a, b], cfg).transfer
+    two = calibrate_transfer(b, cfg).transfer
+    for x, y, z in zip(one, both, two, strict=True):
+        np.testing.assert_allclose(y.gain_db, 0.5 * (np.asarray(x.gain_db) + np.asarray(z.gain_db)), atol=0.011)
+
+
+def test_a_model_without_rail_cannot_be_calibrated() -> None:
+    cfg = _config().with_excitations(rail_irregularity=False)
+    prof = OperatingProfile.synthetic(duration_s=2.0, kind="constant", v_max_kmh=220.0)
+    rec = simulate(_config(), prof, fs_out=FS).with_metadata(source_file="ref.mcap")
+    with pytest.raises(ParameterError, match=r"ref\.mcap: .*rail_irregularity is false"):
+        estimate_transfer(rec, cfg)
+
+
+@pytest.fixture(scope="module")
+def mode_case():
+    sys.path.insert(0, str(REC))
+    try:
+        import virtual_test as vt
+    finally:
+        sys.path.remove(str(REC))
+    cfg = load_config(REC / "concealed_mode.toml")
+    ref, ref_cfg = load(REC / "control_cruise.mcap"), load_config(REC / "control_cruise.toml")
+    from vibkit.compare.diagnose import _with_reference
+
+    calibrated = _with_reference(cfg, [ref], ref_cfg)
+    counterfactual = vt.build("concealed_mode", counterfactual=True).recording
+    return cfg, calibrated, load(REC / "concealed_mode.mcap"), counterfactual, (ref, ref_cfg)
+
+
+def test_reference_calibration_brings_the_model_to_the_recording(mode_case) -> None:
+    cfg, calibrated, rec, _cf, _ref = mode_case
+    raw, cal = compare(rec, cfg), compare(rec, calibrated)
+    assert cal.misfit < 0.3 * raw.misfit, (raw.misfit, cal.misfit)
+    assert {t.channel for t in calibrated.transfer} == set(cfg.channels.response)
+    assert all(t.reference.endswith("control_cruise.uff") or "control_cruise" in t.reference for t in calibrated.transfer)
+
+
+def test_concealed_mode_is_located_as_a_hump_only_where_the_recording_has_it(mode_case) -> None:
+    _cfg, calibrated, rec, cf, _ref = mode_case
+    comps = locate(compare(rec, calibrated))
+    hump = [c for c in comps if c.kind == "frequency" and c.sign == "excess" and abs(c.frequency_hz / F_MODE - 1) < 0.03]
+    assert hump, [c.describe() for c in comps]
+    assert comps[0] is hump[0], "the concealed mode is the strongest component"
+    assert hump[0].width_hz > 0 and {"GB_Z", "GB_Y"} <= set(hump[0].channels)
+    # the same run without the mode, calibrated on the same reference: nothing there
+    near = [c for c in locate(compare(cf, calibrated)) if c.kind == "frequency" and c.sign == "excess"
+            and abs(c.frequency_hz / F_MODE - 1) < 0.1]
+    assert not near, [c.describe() for c in near]
+
+
+@pytest.mark.slow
+def test_counterfactual_with_reference_gives_no_finding(mode_case) -> None:
+    cfg, _cal, _rec, cf, (ref, ref_cfg) = mode_case
+    res = diagnose(cf, cfg, reference=ref, reference_config=ref_cfg)
+    assert res.findings == (), [f.evidence for f in res.findings]
+    assert res.config_before.transfer and res.params["reference"]
+
+
+def test_reference_config_missing_a_response_channel_is_named(mode_case) -> None:
+    cfg, _cal, rec, _cf, (ref, ref_cfg) = mode_case
+    bad = ref_cfg.replace(channels=ref_cfg.channels.__class__(**{**{f: getattr(ref_cfg.channels, f) for f in
+                                                                   ("tacho", "tacho_pulses_per_rev", "speed",
+                                                                    "speed_delay_s", "torque", "stress")},
+                                                                "response": ("GB_Z", "GB_Y")}))
+    with pytest.raises(ParameterError, match="lacks response channel\\(s\\) 'AB_Z'"):
+        diagnose(rec, cfg, reference=ref, reference_config=bad)
