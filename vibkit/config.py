@@ -133,8 +133,13 @@ class ModeSpec:
     # participation of the mode at each response channel (modal displacement per unit modal coordinate);
     # absent channels take the model's default participation
     participation: Mapping[str, float] = field(default_factory=dict)
+    # "coupled": a degree of freedom of the assembled drivetrain (inertially coupled to the housing);
+    # "contact": driven one way by the dynamic wheel-rail force, not feeding back (vibkit.model.simulate)
+    drive: Literal["coupled", "contact"] = "coupled"
 
     def __post_init__(self) -> None:
+        if self.drive not in ("coupled", "contact"):
+            raise ConfigError(f"[[modes]] {self.name!r}: drive={self.drive!r} must be 'coupled' or 'contact'")
         if not (self.freq_hz > 0 and math.isfinite(self.freq_hz)):
             raise ConfigError(f"[[modes]] {self.name!r}: freq_hz={self.freq_hz!r} must be > 0")
         if not (0.0 <= self.damping_ratio < 1.0):
@@ -422,7 +427,7 @@ def dumps_config(cfg: ModelConfig) -> str:
     for m in cfg.modes:
         out.append("[[modes]]")
         for k, v in dataclasses.asdict(m).items():
-            if k == "participation" and not v:
+            if (k == "participation" and not v) or (k == "drive" and v == "coupled"):
                 continue
             out.append(f"{_key(k)} = {_toml_value(v)}")
         out.append("")

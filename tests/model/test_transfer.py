@@ -133,3 +133,44 @@ def test_two_curves_for_one_channel_are_refused() -> None:
     t = {"channel": "GB_Z", "freq_hz": [0.0, 5.0], "gain_db": [1.0, 2.0]}
     with pytest.raises(ConfigError, match="'GB_Z' appears 2 times"):
         parse_config({"channels": {"response": ["GB_Z"]}, "transfer": [t, t]})
+
+
+def test_contact_driven_mode_is_a_one_way_sdof_of_the_contact_force() -> None:
+    """A [[modes]] entry with drive = "contact" adds participation x the modal acceleration of
+    m q'' + 2 zeta w m q' + w^2 m q = F_dyn; the drivetrain does not feel it. Closed form: the added
+    output over the dynamic contact force is phi (i w)^2 / (m (w_n^2 - w^2 + 2 i zeta w_n w))."""
+    from vibkit.model.params import model_params
+    from vibkit.model.simulate import run_model
+
+    f_n, zeta, phi = 830.0, 0.05, 0.003
+    cfg = _config()
+    with_mode = cfg.replace(modes=(*cfg.modes, ModeSpec("c", f_n, zeta, {"GB_Z": phi, "AB_Z": 0.0}, drive="contact")))
+    prof = _profile()
+    a = run_model(cfg, prof, fs_out=FS, seed=2)
+    b = run_model(with_mode, prof, fs_out=FS, seed=2)
+    np.testing.assert_array_equal(a.contact_force_n, b.contact_force_n)  # one way: nothing acts back
+    np.testing.assert_array_equal(a.channel("AB_Z"), b.channel("AB_Z"))
+    fs = a.fs_internal
+    f_dyn = a.contact_force_n.astype(np.float64).sum(axis=1)
+    f_dyn -= f_dyn.mean()
+    dy = b.channel("GB_Z").astype(np.float64) - a.channel("GB_Z").astype(np.float64)
+    f, pxy = signal.csd(f_dyn, dy, fs, nperseg=8192)
+    _, pxx = signal.welch(f_dyn, fs, nperseg=8192)
+    h = pxy / pxx
+    m = model_params(cfg)["housing_modal_mass_kg"]
+    w, wn = 2 * np.pi * f, 2 * np.pi * f_n
+    h0 = phi * (1j * w) ** 2 / (m * (wn**2 - w**2 + 2j * zeta * wn * w))
+    band = (f > 0.6 * f_n) & (f < 1.4 * f_n)
+    np.testing.assert_allclose(np.abs(h[band]), np.abs(h0[band]), rtol=0.025)  # first-order hold: -1 %
+    assert np.max(np.abs(np.angle(h[band] / h0[band]))) < 0.02  # rad
+    assert f[band][np.argmax(np.abs(h[band]))] == pytest.approx(f_n * (1 + 2 * zeta**2), rel=0.01)  # accel peak
+
+
+def test_contact_driven_mode_round_trips_and_bad_drive_is_named() -> None:
+    cfg = _config().replace(modes=(ModeSpec("c", 830.0, 0.05, {"GB_Z": 0.01}, drive="contact"),))
+    text = dumps_config(cfg)
+    assert 'drive = "contact"' in text
+    assert parse_config(tomllib.loads(text)).modes == cfg.modes
+    assert "drive =" not in dumps_config(_config())  # the default is not written
+    with pytest.raises(ConfigError, match="drive='rail' must be 'coupled' or 'contact'"):
+        parse_config({"modes": [{"name": "x", "freq_hz": 800.0, "drive": "rail"}]})

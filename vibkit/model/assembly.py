@@ -301,6 +301,8 @@ def build_model(config: ModelConfig, params: ModelParams | None = None) -> Drive
     """Assemble M, C, K0 of the drivetrain for `config` (``[model]`` validated when `params` is None)."""
     p = model_params(config) if params is None else params
     _check_modes(config)
+    # modes driven one way by the contact force are not degrees of freedom (vibkit.model.simulate adds them)
+    config = config.replace(modes=tuple(m for m in config.modes if m.drive == "coupled"))
     dt_ = config.drivetrain
     geo = mesh_geometry(
         dt_.pinion_teeth,

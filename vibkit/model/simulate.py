@@ -423,6 +423,9 @@ def run_model(
         fint[c_start : c_start + c_n] = f_buf[:c_n]
         if progress is not None:
             progress(min(1.0, (c_start + c_n) / n_total))
+    contact_modes = [m for m in config.modes if m.drive == "contact"]
+    if contact_modes:
+        _add_contact_modes(y, fint[:, :2], fs_int, contact_modes, sensors, stress, model)
     if not np.all(np.isfinite(y)):
         raise SimulationError(
             "simulation produced non-finite outputs (float32 overflow): a response beyond 3e38"
@@ -454,6 +457,59 @@ def run_model(
         terms,
         MappingProxyType(params),
     )
+
+
+def contact_mode_sos(freq_hz: float, damping_ratio: float, modal_mass_kg: float,
+                     fs: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Digital second-order sections (displacement, acceleration) of ``m q'' + 2 zeta w m q' + w^2 m q = F``.
+
+    First-order-hold discretisation (the force piecewise linear between internal steps): about 1 %
+    below the continuous response in magnitude and within 0.02 rad in phase around the mode at 18
+    samples per period (tested against the closed form).
+    """
+    from scipy.signal import cont2discrete, tf2sos
+
+    w = 2 * np.pi * freq_hz
+    den = [1.0, 2 * damping_ratio * w, w * w]
+    out = []
+    for num in ([1.0 / modal_mass_kg], [1.0 / modal_mass_kg, 0.0, 0.0]):
+        b, a, _ = cont2discrete((num, den), 1.0 / fs, method="foh")
+        out.append(tf2sos(np.atleast_1d(np.squeeze(b)), a))
+    return out[0], out[1]
+
+
+def _add_contact_modes(y: NDArray, contact: NDArray, fs: float, modes: list, sensors: tuple[Sensor, ...],
+                       stress: tuple[str, ...], model: DrivetrainModel) -> None:
+    """Add the response of [[modes]] with ``drive = "contact"`` to the outputs `y` (in place).
+
+    Each is a single-degree-of-freedom filter of the dynamic wheel-rail force (both wheels, the
+    static load removed) with the housing modal mass: one-way, it does not act back on the
+    drivetrain (a light structure seen through its own input). Channel output: participation x modal
+    acceleration (housing default 1.0 z, 0.6 y, 0.4 x, else 0); stress: the stress coefficient
+    (MPa/mm) x modal displacement, as for the coupled modes.
+    """
+    from scipy.signal import sosfilt
+
+    from .assembly import _DIR_PARTICIPATION
+
+    p = model.params
+    f_dyn = contact.astype(np.float64).sum(axis=1) - 2.0 * model.quantities["static_wheel_load_n"]
+    for m in modes:
+        if m.freq_hz >= 0.45 * fs:
+            raise ConfigError(f"[[modes]] {m.name!r}: freq_hz={m.freq_hz!r} is above 0.45 x the internal rate {fs:g} Hz")
+        sos_q, sos_a = contact_mode_sos(m.freq_hz, m.damping_ratio, p["housing_modal_mass_kg"], fs)
+        acc = None
+        for k, s in enumerate(sensors):
+            default = _DIR_PARTICIPATION.get(s.direction, 1.0) if s.body == "housing" else 0.0
+            phi = float(m.participation.get(s.name, default))
+            if phi:
+                acc = sosfilt(sos_a, f_dyn) if acc is None else acc
+                y[:, k] += (phi * acc).astype(y.dtype)
+        if stress:
+            q = sosfilt(sos_q, f_dyn)
+            for k, name in enumerate(stress, start=len(sensors)):
+                c = float(m.participation.get(name, p["stress_coefficients"].get(m.name, p["stress_modal_mpa_per_mm"])))
+                y[:, k] += (c * 1e3 * q).astype(y.dtype)
 
 
 def _interp_extrap(t: NDArray, tp: NDArray, yp: NDArray, slope: NDArray) -> NDArray:
