@@ -243,10 +243,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             # a term is accepted when it lowers the whole misfit AND explains its own component: it must take
             # at least a quarter of the misfit over the component's cells away (a term that only makes the
             # component drop below significance while leaving its cells as wrong as before explains nothing)
-            # a broad hump lies at the broadband level, mostly below the floor-referenced cells of the misfit:
-            # its own (broadband) local misfit must fall, and the whole misfit must not rise
-            need = mis if comp.width_hz > 0 else mis * (1 - min_improvement)
-            good = [r for r in results if (r.misfit <= need if comp.width_hz > 0 else r.misfit < need)
+            good = [r for r in results if r.misfit < mis * (1 - min_improvement)
                     and (r.candidate.physics == "torque_dependent_stiffness"  # cross-recording: no single ridge
                          or local_misfit(comp, r.comparisons) <= 0.75 * loc0)]
             if good:
@@ -262,7 +259,8 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         ruled = tuple((r.candidate.physics, r.misfit) for r in others)
         ev = best.candidate.evidence
         if ruled:
-            ev += "; ruled out by refit: " + ", ".join(f"{p} (misfit {m:.1f})" for p, m in ruled)
+            ev += "; ruled out by refit: " + ", ".join(
+                f"{p} (misfit {m:.1f})" if np.isfinite(m) else f"{p} (no resonance shape)" for p, m in ruled)
         loc_b, loc_a = local_misfit(comp, cur), local_misfit(comp, best.comparisons)
         ev += (f"; misfit {mis:.1f} -> {best.misfit:.1f} dB^2 with the term ({loc_b:.1f} -> {loc_a:.1f} dB^2 at the "
                "component itself)")

@@ -17,6 +17,7 @@ stiffness, rail irregularity) have nothing to estimate.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -27,11 +28,15 @@ import numpy as np
 from scipy import optimize
 
 from ..config import Eccentricity, ModelConfig, ModeSpec
+from ..errors import ParameterError
 from .mismatch import MismatchComponent
 from .naming import Candidate
 from .overlay import Comparison
 
 __all__ = ["FitResult", "apply_term", "fit_mode_shape"]
+
+log = logging.getLogger(__name__)
+ZETA_MAX = 0.25  # upper bound of a fitted damping ratio; a fit that runs into it is not a resonance
 
 SEED002_RIPPLE = {6: 0.037, 12: 0.025, 18: 0.019}  # seed 002: 6X 3.7 %, 12X 2.5 %, 18X 1.9 % of the mean torque
 
@@ -183,7 +188,7 @@ def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],
     f_peak = float(f[int(np.argmax(e))])
     try:
         popt, _ = optimize.curve_fit(model, f, e, p0=(0.0016, f_peak, 0.02, 0.0),
-                                     bounds=([0, 0.85 * f0, 0.002, -0.2], [10.0, 1.15 * f0, 0.25, 0.5]), maxfev=4000)
+                                     bounds=([0, 0.85 * f0, 0.002, -0.2], [10.0, 1.15 * f0, ZETA_MAX, 0.5]), maxfev=4000)
         fn, zeta = float(popt[1]), float(popt[2])
     except (RuntimeError, ValueError):
         return f_peak, 0.02
@@ -245,7 +250,7 @@ def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
     a0 = math.log10(max(10 ** (comp.excess_db / 10) - 1.0, 0.05))
     x0 = np.array([f0, z0] + [a0] * n + [0.0] * n)
     lo = np.array([0.85 * f0, 0.002] + [-4.0] * n + [-3.0] * n)
-    hi = np.array([1.15 * f0, 0.25] + [3.0] * n + [3.0] * n)
+    hi = np.array([1.15 * f0, ZETA_MAX] + [3.0] * n + [3.0] * n)
     try:
         sol = optimize.least_squares(resid, np.clip(x0, lo, hi), bounds=(lo, hi), x_scale="jac")
     except (ValueError, np.linalg.LinAlgError):
@@ -324,6 +329,9 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
     mode = None
     if ph == "structural_mode":
         mode = fit_mode_shape(comp, before)
+        if mode[1] >= 0.9 * ZETA_MAX:
+            raise ParameterError(f"the excess at {comp.frequency_hz:.1f} Hz fits no resonance (damping ratio "
+                                 f"{mode[1]:.2f} at the fit's bound {ZETA_MAX})")
     if ph == "structural_mode" and not cand.parameters.get("replaces"):
         part0 = {ch: default_participation(config, ch) for ch in config.channels.response}
         for ch in comp.channels:  # seen where the model's default is 0: a small trial participation, scaled below
@@ -352,9 +360,9 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
             ratios = component_ratio(comp, before, cmp1)
         # the added mode couples with the drivetrain: correct frequency and damping by what it added in the trial
         fn_sim, z_sim = fit_mode_shape(comp, before, cmp1)
-        if abs(fn_sim / mode[0] - 1.0) <= 0.1 and 0.002 < z_sim < 0.25:
+        if abs(fn_sim / mode[0] - 1.0) <= 0.1 and 0.002 < z_sim < ZETA_MAX:
             fn2 = mode[0] * mode[0] / fn_sim
-            z2 = float(np.clip(mode[1] * mode[1] / z_sim, 0.002, 0.25))
+            z2 = float(np.clip(mode[1] * mode[1] / z_sim, 0.002, ZETA_MAX))
         else:  # the trial's own shape could not be read: no coupling correction
             fn2, z2 = mode
         part = scaled(part0, ratios)
@@ -364,6 +372,12 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         if mis2 <= best[3]:
             best = (cfg2, par2, cmp2, mis2)
         cfg, par, cmps, mis = best
+        if float(par["damping_ratio"]) >= 0.9 * ZETA_MAX:
+            # the fit ran into its damping bound: the excess has no resonance shape (a broad level error), so
+            # the candidate cannot win whatever the misfit says
+            log.info("structural_mode at %.1f Hz: damping ratio %.2f at the fit's bound: not a resonance",
+                     comp.frequency_hz, float(par["damping_ratio"]))
+            mis = math.inf
     elif ph in ("wheel_polygonization", "gear_eccentricity", "motor_torque_ripple", "mesh_harmonics"):
         cfg1, par1 = apply_term(config, cand, None, mode)
         cmp1, mis1, n = run(cfg1)
