@@ -311,9 +311,6 @@ def test_unknown_channel(verb: str, tmp_path: Path, capsys: pytest.CaptureFixtur
     assert sorted(tmp_path.iterdir()) == []
 
 
-@pytest.mark.xfail(reason="vibkit/recording.py:236 Recording.channel(): the unknown-channel error names "
-                          "metadata source_file (control_cruise.uff), not the file the user opened "
-                          "(control_cruise.mcap)", strict=True)
 def test_unknown_channel_names_the_file_given(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc, _, err = run(capsys, "orders", CRUISE, "--channel", "GB_ZZ", "--config", CRUISE_TOML)
     one_error(rc, err, "orders", "control_cruise.mcap")

@@ -233,12 +233,17 @@ class Recording:
         for ch in self.channels:
             if ch.name == name:
                 return ch
-        source = self.metadata.get("source_file", "")
+        source = self.source_name
         where = f" in {source}" if source else ""
         raise ParameterError(f"no channel {name!r}{where}{nearest(name, self.names)}; channels: {', '.join(self.names)}")
 
     def by_role(self, role: Role) -> list[Channel]:
         return [ch for ch in self.channels if ch.role == role]
+
+    @property
+    def source_name(self) -> str:
+        """The file this recording was opened from (``opened_file``), else its vendor ``source_file``, else ""."""
+        return str(self.metadata.get("opened_file", "") or self.metadata.get("source_file", "") or "")
 
     @property
     def duration(self) -> float:
@@ -263,8 +268,14 @@ class Recording:
         return self.with_channels([ch.slice_time(t0, t1) for ch in self.channels])
 
     def identical(self, other: Recording) -> bool:
-        """True when metadata and every channel (samples, dtype and fields) are equal."""
-        return (isinstance(other, Recording) and dict(self.metadata) == dict(other.metadata)
+        """True when metadata and every channel (samples, dtype and fields) are equal.
+
+        ``opened_file`` (where this copy was read from) is not content and is not compared.
+        """
+        def meta(r: Recording) -> dict[str, object]:
+            return {k: v for k, v in r.metadata.items() if k != "opened_file"}
+
+        return (isinstance(other, Recording) and meta(self) == meta(other)
                 and len(self) == len(other)
                 and all(a.identical(b) for a, b in zip(self.channels, other.channels, strict=True)))
 

@@ -131,3 +131,10 @@ def test_reference_config_missing_a_response_channel_is_named(mode_case) -> None
                                                                 "response": ("GB_Z", "GB_Y")}))
     with pytest.raises(ParameterError, match="lacks response channel\\(s\\) 'AB_Z'"):
         diagnose(rec, cfg, reference=ref, reference_config=bad)
+
+
+def test_reference_of_another_sample_rate_is_refused(mode_case) -> None:
+    _cfg, _cal, _rec, _cf, (ref, ref_cfg) = mode_case
+    demo = load(REC / "demo_linetest.mcap")  # 10 kHz; control_cruise is 5120 Hz
+    with pytest.raises(ParameterError, match=r"channel 'GB_Z' is sampled at 5120 Hz but demo_linetest\.mcap at 10000 Hz"):
+        diagnose(demo, load_config(REC / "demo_linetest.toml"), reference=ref, reference_config=ref_cfg)

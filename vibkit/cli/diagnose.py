@@ -31,9 +31,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-terms", type=int, default=3, help="most physics terms to add (default 3)")
     p.add_argument("--alpha", type=float, default=0.01, help="false-alarm probability of a ridge per map")
     p.add_argument("--reference", metavar="REF", action="append", default=[],
-                   help="a reference run the model should explain (same vehicle and sensors, without the suspected "
-                        "effect): the model's rail transfer paths are calibrated on it first (repeatable; curves "
-                        "averaged); the written config keeps the [[transfer]] curves")
+                   help="experimental: a reference run the model should explain (same vehicle, sensors, sample "
+                        "rates and operating point, without the suspected effect): the model's rail transfer paths "
+                        "are calibrated on it first (repeatable; curves averaged); the written config keeps the "
+                        "[[transfer]] curves (docs/diagnose.md section 2)")
     p.add_argument("--reference-config", metavar="R.toml",
                    help="model config of the reference run(s) when it differs from --config")
     p.add_argument("--no-refit-levels", dest="calibrate_levels", action="store_false",

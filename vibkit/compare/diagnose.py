@@ -115,7 +115,7 @@ def check_recordings(recordings: Sequence[Recording], config: ModelConfig) -> No
     """Recordings diagnosed together must share drivetrain and sample rates and hold the response channels."""
     if not recordings:
         raise ParameterError("diagnose needs at least one recording")
-    names = [str(r.metadata.get("source_file", "") or f"recording #{i + 1}") for i, r in enumerate(recordings)]
+    names = [str(r.source_name or f"recording #{i + 1}") for i, r in enumerate(recordings)]
     for r in recordings:
         response_channels(r, config)
     ref = recordings[0]
@@ -187,6 +187,12 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     n_sims = 0
     if reference is not None:
         refs = [reference] if isinstance(reference, Recording) else list(reference)
+        for r in refs:  # the curves must cover the band compared: same sample rates as the runs diagnosed
+            for ch in response_channels(recs[0], config):
+                if ch in r and abs(r[ch].fs - recs[0][ch].fs) > 1e-9 * recs[0][ch].fs:
+                    raise ParameterError(f"reference {r.source_name or 'recording'}: channel {ch!r} is sampled at "
+                                         f"{r[ch].fs:g} Hz but {recs[0].source_name or 'the recording'} at "
+                                         f"{recs[0][ch].fs:g} Hz; a reference run must share the sample rates")
         say(f"calibrating the rail transfer paths on {len(refs)} reference run(s)")
         config = _with_reference(config, refs, reference_config)
         n_sims += 2 * len(refs)

@@ -53,7 +53,7 @@ NOISE_OCTAVES = 1.0 / 3.0  # half-width of the window of the measured noise floo
 def response_channels(rec: Recording, config: ModelConfig) -> list[str]:
     """Names of the response channels to compare: ``[channels] response``, else acceleration channels."""
     names = list(config.channels.response) or [ch.name for ch in rec.by_role("acceleration")]
-    src = rec.metadata.get("source_file", "") or "recording"
+    src = rec.source_name or "recording"
     if not names:
         raise ParameterError(f"{src}: no response channel: [channels] response is empty and no channel has role 'acceleration'")
     for n in names:
@@ -288,7 +288,7 @@ def compare(rec: Recording, config: ModelConfig, *, simulation: Recording | None
     if min_frames < 2:
         raise ParameterError(f"{min_frames=} must be >= 2")
     names = response_channels(rec, config)
-    src = rec.metadata.get("source_file", "") or "recording"
+    src = rec.source_name or "recording"
     for n in names:
         ch = rec[n]
         need = _frame_len(ch.fs, frame_s) / ch.fs * (min_frames + 1) / 2

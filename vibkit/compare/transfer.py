@@ -84,7 +84,7 @@ def estimate_transfer(rec: Recording, config: ModelConfig, *, speed: SpeedRefere
     from ..model.transfer import rail_only
     from .overlay import _frame_len, _frame_speeds, response_channels, simulate_like, speed_of
 
-    src = str(rec.metadata.get("source_file", "") or "reference recording")
+    src = rec.source_name or "reference recording"
     if not config.excitations.rail_irregularity:
         raise ParameterError(f"{src}: [excitations] rail_irregularity is false in the config, so the model has no "
                              "rail path to calibrate")

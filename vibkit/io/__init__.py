@@ -82,7 +82,8 @@ def load(path: str | Path, *, format: str = "auto", **options: Any) -> Recording
     """Read any supported file into a :class:`Recording`.
 
     The recording's metadata gets ``source_file``, ``source_sha256`` and ``source_format``
-    (an MCAP file keeps the ones of the vendor file it was ingested from).
+    (an MCAP file keeps the ones of the vendor file it was ingested from), and ``opened_file``, the
+    name of the file read here (what error messages name: :attr:`Recording.source_name`).
     """
     path = Path(path)
     fmt = detect_format(path) if format == "auto" else format
@@ -91,4 +92,4 @@ def load(path: str | Path, *, format: str = "auto", **options: Any) -> Recording
     rec: Recording = reader(path, **options)
     if fmt != "mcap":
         rec = rec.with_metadata(source_file=path.name, source_sha256=file_sha256(path), source_format=fmt)
-    return rec
+    return rec.with_metadata(opened_file=path.name)

@@ -443,7 +443,8 @@ class McapRecordingWriter:
         if levels_hz is not None and not (math.isfinite(levels_hz) and levels_hz > 0):
             raise ParameterError(f"{levels_hz=} must be a finite rate in Hz > 0, or None")
         self.path = Path(path)
-        self._metadata: dict[str, object] = dict(metadata or {})
+        # ``opened_file`` says where an in-memory copy was read from, not what it holds: never stored
+        self._metadata: dict[str, object] = {k: v for k, v in (metadata or {}).items() if k != "opened_file"}
         self._block_s = float(block_s)
         self._compression = compression
         self._chunk_bytes = chunk_bytes
