@@ -112,3 +112,24 @@ def test_reference_config_without_reference_is_refused(polygon_case, capsys) -> 
     assert main(["diagnose", str(rec), "--config", str(cfg), "--reference-config", str(cfg)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--reference-config needs --reference" in err[0]
+
+
+def test_compare_with_a_reference_run(polygon_case, tmp_path, capsys) -> None:
+    """compare --reference shows the calibrated comparison: against a healthy run of the same vehicle
+    the missing polygon is still the strongest component, and the misfit is that of the calibrated model."""
+    from vibkit.compare import compare, with_reference
+    from vibkit.io import load
+
+    rec, cfg = polygon_case
+    base = load_config(cfg)
+    prof = model.OperatingProfile.synthetic(duration_s=10.0, v_max_kmh=300.0)
+    healthy = model.simulate(base, prof, fs_out=10_000.0, seed=11).with_metadata(source_file="healthy.mcap")
+    store.write(healthy, tmp_path / "healthy.mcap")
+    assert main(["compare", str(rec), "--config", str(cfg), "--reference", str(tmp_path / "healthy.mcap"), "--json"]) == 0
+    out = capsys.readouterr()
+    js = json.loads(out.out)
+    assert "calibrated on" in out.err
+    want = compare(load(rec), with_reference(base, load(tmp_path / "healthy.mcap"), like=load(rec))).misfit
+    assert js["misfit"] == pytest.approx(want, rel=1e-9)
+    top = js["components"][0]
+    assert top["kind"] == "order" and top["order"] == pytest.approx(20.0, abs=0.1)

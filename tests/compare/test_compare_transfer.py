@@ -87,9 +87,9 @@ def mode_case():
         sys.path.remove(str(REC))
     cfg = load_config(REC / "concealed_mode.toml")
     ref, ref_cfg = load(REC / "control_cruise.mcap"), load_config(REC / "control_cruise.toml")
-    from vibkit.compare.diagnose import _with_reference
+    from vibkit.compare import with_reference
 
-    calibrated = _with_reference(cfg, [ref], ref_cfg)
+    calibrated = with_reference(cfg, ref, reference_config=ref_cfg)
     counterfactual = vt.build("concealed_mode", counterfactual=True).recording
     return cfg, calibrated, load(REC / "concealed_mode.mcap"), counterfactual, (ref, ref_cfg)
 

@@ -47,6 +47,25 @@ def add_config(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="M.toml", help="model/drivetrain config (default: the seed gearbox)")
 
 
+def add_reference(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--reference", metavar="REF", action="append", default=[],
+                   help="experimental: a reference run the model should explain (same vehicle, sensors, sample "
+                        "rates and operating point, without the suspected effect): the model's rail transfer paths "
+                        "are calibrated on it first (repeatable; curves averaged; docs/diagnose.md section 2)")
+    p.add_argument("--reference-config", metavar="R.toml",
+                   help="model config of the reference run(s) when it differs from --config")
+
+
+def references_from(args: argparse.Namespace) -> tuple[list[Recording], ModelConfig | None]:
+    """The --reference recordings and their --reference-config (None: that of --config)."""
+    if args.reference_config and not args.reference:
+        raise ParameterError("--reference-config needs --reference REF")
+    if args.reference_config:
+        _remember_input(args.reference_config)
+    refs = [open_recording(f, args.format, fs=args.fs) for f in args.reference]
+    return refs, (load_config(args.reference_config) if args.reference_config else None)
+
+
 def add_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", nargs="?", const="-", default=None, metavar="OUT",
                    help="print machine-readable JSON on stdout (or write it to OUT)")

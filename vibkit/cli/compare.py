@@ -12,9 +12,11 @@ from ._common import (
     add_force,
     add_input,
     add_json,
+    add_reference,
     config_from,
     emit_json,
     open_recording,
+    references_from,
     save_figure,
 )
 
@@ -30,6 +32,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--png", metavar="DIR", help="write the figures (overlay, residual maps) as PNG files into DIR")
     p.add_argument("--frame-s", type=float, default=0.2, help="frame length in s (frequency resolution 1/frame)")
     p.add_argument("--alpha", type=float, default=0.01, help="family-wise false-alarm probability per map")
+    add_reference(p)
     add_force(p)
     p.set_defaults(func=run)
 
@@ -72,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
                      sources=(Path(args.file),) + ((Path(args.config),) if args.config else ()))
     rec = open_recording(args.file, args.format, fs=args.fs)
     cfg = config_from(args)
+    refs, ref_cfg = references_from(args)
+    if refs:
+        from ..compare import with_reference
+
+        cfg = with_reference(cfg, refs, reference_config=ref_cfg, like=rec)
+        print(f"rail transfer paths calibrated on {', '.join(args.reference)}", file=sys.stderr)
     cmp = compare(rec, cfg, frame_s=args.frame_s, alpha=args.alpha)
     comps = locate(cmp, alpha=args.alpha)
     if args.png:

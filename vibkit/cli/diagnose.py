@@ -11,9 +11,11 @@ from ._common import (
     add_force,
     add_input,
     add_json,
+    add_reference,
     config_from,
     emit_json,
     open_recording,
+    references_from,
 )
 
 
@@ -30,13 +32,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--png", metavar="DIR", help="write before/after and residual-map figures into DIR")
     p.add_argument("--max-terms", type=int, default=3, help="most physics terms to add (default 3)")
     p.add_argument("--alpha", type=float, default=0.01, help="false-alarm probability of a ridge per map")
-    p.add_argument("--reference", metavar="REF", action="append", default=[],
-                   help="experimental: a reference run the model should explain (same vehicle, sensors, sample "
-                        "rates and operating point, without the suspected effect): the model's rail transfer paths "
-                        "are calibrated on it first (repeatable; curves averaged); the written config keeps the "
-                        "[[transfer]] curves (docs/diagnose.md section 2)")
-    p.add_argument("--reference-config", metavar="R.toml",
-                   help="model config of the reference run(s) when it differs from --config")
+    add_reference(p)
     p.add_argument("--no-refit-levels", dest="calibrate_levels", action="store_false",
                    help="do not refit the levels of the model's terms (line amplitudes, mode participation) after the findings")
     add_force(p)
@@ -45,21 +41,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..compare import diagnose
-    from ..config import load_config, write_config
-    from ..errors import ParameterError
+    from ..config import write_config
     from ..io.atomic import check_output
 
     cfg = config_from(args)
-    ref_cfg = load_config(args.reference_config) if args.reference_config else None
-    if ref_cfg is not None and not args.reference:
-        raise ParameterError("--reference-config needs --reference REF")
+    refs, ref_cfg = references_from(args)
     sources = (tuple(Path(f) for f in (*args.file, *args.reference)) + ((Path(args.config),) if args.config else ())
                + ((Path(args.reference_config),) if args.reference_config else ()))
     for out in (args.write_config, args.report, None if args.json in (None, "-") else args.json):
         if out:  # every output is checked before the (long) diagnosis runs
             check_output(Path(out), overwrite=args.force, sources=sources)
     recs = [open_recording(f, args.format, fs=args.fs) for f in args.file]
-    refs = [open_recording(f, args.format, fs=args.fs) for f in args.reference]
     tty = sys.stderr.isatty()
 
     def say(msg: str) -> None:

@@ -16,7 +16,7 @@ from .fit import FitResult, apply_term, fit_mode_shape
 from .mismatch import MismatchComponent, components_frame, locate
 from .naming import PHYSICS, Candidate, candidates_for, order_scale
 from .overlay import ChannelComparison, Comparison, compare, response_channels, simulate_like
-from .transfer import calibrate_transfer, estimate_transfer
+from .transfer import calibrate_transfer, estimate_transfer, with_reference
 
 __all__ = [
     "PHYSICS",
@@ -40,4 +40,5 @@ __all__ = [
     "order_scale",
     "response_channels",
     "simulate_like",
+    "with_reference",
 ]

@@ -11,7 +11,6 @@ term (line amplitudes, mode participation per channel) are refitted (vibkit.comp
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
 from .naming import candidates_for, order_scale, torque_candidates
 from .overlay import Comparison, Simulator, compare, response_channels
+from .transfer import with_reference
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -187,14 +187,8 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     n_sims = 0
     if reference is not None:
         refs = [reference] if isinstance(reference, Recording) else list(reference)
-        for r in refs:  # the curves must cover the band compared: same sample rates as the runs diagnosed
-            for ch in response_channels(recs[0], config):
-                if ch in r and abs(r[ch].fs - recs[0][ch].fs) > 1e-9 * recs[0][ch].fs:
-                    raise ParameterError(f"reference {r.source_name or 'recording'}: channel {ch!r} is sampled at "
-                                         f"{r[ch].fs:g} Hz but {recs[0].source_name or 'the recording'} at "
-                                         f"{recs[0][ch].fs:g} Hz; a reference run must share the sample rates")
         say(f"calibrating the rail transfer paths on {len(refs)} reference run(s)")
-        config = _with_reference(config, refs, reference_config)
+        config = with_reference(config, refs, reference_config=reference_config, like=recs[0])
         n_sims += 2 * len(refs)
 
     def run(cfg: ModelConfig) -> tuple[tuple[Comparison, ...], float, int]:
@@ -291,22 +285,6 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
                                        min_improvement=min_improvement, calibrate_levels=calibrate_levels,
                                        reference=tuple(sorted({t.reference for t in config.transfer if t.reference})),
                                        **compare_options), calibration=cal)
-
-
-def _with_reference(config: ModelConfig, refs: Sequence[Recording], reference_config: ModelConfig | None) -> ModelConfig:
-    from .transfer import calibrate_transfer
-
-    rcfg = reference_config if reference_config is not None else config
-    missing = [ch for ch in config.channels.response if ch not in rcfg.channels.response]
-    if missing:
-        raise ParameterError(f"reference config {rcfg.source or ''!s} lacks response channel(s) {', '.join(map(repr, missing))} "
-                             "of the config diagnosed")
-    check_recordings(refs, rcfg)
-    cal = calibrate_transfer(refs, rcfg.replace(transfer=()))
-    # the curves correct the paths through the diagnosed config's known modes (a mode added later is not corrected)
-    names = tuple(m.name for m in config.modes)
-    return config.replace(transfer=tuple(dataclasses.replace(t, modes=names) for t in cal.transfer
-                                         if t.channel in config.channels.response))
 
 
 def _misfit(comparisons: Sequence[Comparison]) -> float:

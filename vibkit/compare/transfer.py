@@ -35,7 +35,7 @@ from ..errors import ParameterError
 from ..recording import Recording
 from . import _kernels as K
 
-__all__ = ["calibrate_transfer", "estimate_transfer"]
+__all__ = ["calibrate_transfer", "estimate_transfer", "with_reference"]
 
 log = logging.getLogger(__name__)
 
@@ -143,3 +143,37 @@ def calibrate_transfer(references: Recording | Sequence[Recording], config: Mode
         specs.append(TransferSpec(first.channel, first.freq_hz, tuple(np.round(g, 2).tolist()), "rail",
                                   ", ".join(run[i].reference for run in per_run), first.modes))
     return config.replace(transfer=tuple(specs))
+
+
+def with_reference(config: ModelConfig, references: Recording | Sequence[Recording], *,
+                   reference_config: ModelConfig | None = None, like: Recording | None = None) -> ModelConfig:
+    """`config` with its rail paths calibrated on the reference run(s), ready to compare or diagnose.
+
+    The curves are estimated with `reference_config` (the reference run's own model, default
+    `config`; its response channels must include those of `config`) and correct the paths through
+    `config`'s known modes (a mode added later is not corrected). With `like` (the run to compare),
+    every reference must share its sample rates, or the curve would not cover the band compared.
+    """
+    import dataclasses
+
+    from .diagnose import check_recordings
+    from .overlay import response_channels
+
+    refs = [references] if isinstance(references, Recording) else list(references)
+    rcfg = reference_config if reference_config is not None else config
+    missing = [ch for ch in config.channels.response if ch not in rcfg.channels.response]
+    if missing:
+        where = f"reference config {rcfg.source}" if rcfg.source else "the reference config"
+        raise ParameterError(f"{where} lacks response channel(s) {', '.join(map(repr, missing))} of the config diagnosed")
+    if like is not None:
+        for r in refs:
+            for ch in response_channels(like, config):
+                if ch in r and abs(r[ch].fs - like[ch].fs) > 1e-9 * like[ch].fs:
+                    raise ParameterError(f"reference {r.source_name or 'recording'}: channel {ch!r} is sampled at "
+                                         f"{r[ch].fs:g} Hz but {like.source_name or 'the recording'} at "
+                                         f"{like[ch].fs:g} Hz; a reference run must share the sample rates")
+    check_recordings(refs, rcfg)
+    cal = calibrate_transfer(refs, rcfg.replace(transfer=()))
+    names = tuple(m.name for m in config.modes)
+    return config.replace(transfer=tuple(dataclasses.replace(t, modes=names) for t in cal.transfer
+                                         if t.channel in config.channels.response))
