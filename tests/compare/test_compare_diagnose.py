@@ -72,6 +72,7 @@ def test_broad_mode_below_the_line_level_is_located_as_a_hump_and_fitted(base_co
     assert par["damping_ratio"] == pytest.approx(0.05, abs=0.01)
     assert par["participation"]["GB_Z"] == pytest.approx(p, rel=0.15)
     assert first.local_misfit_after < 0.1 * first.local_misfit_before
+    assert res.to_json()["findings"][0]["location"]["width_hz"] == res.components[0].width_hz > 0
 
 
 def test_explained_recording_gives_no_finding_with_an_exact_broadband(base_config) -> None:

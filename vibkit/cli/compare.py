@@ -46,7 +46,8 @@ def comparison_json(cmp: Any, components: Any) -> dict[str, Any]:
                       "level_spread_db": c.level_spread_db, "excess_cells": int(c.excess_f.sum() + c.excess_o.sum()),
                       "deficit_cells": int(c.deficit_f.sum() + c.deficit_o.sum())} for c in cmp.channels],
         "components": [{"kind": m.kind, "sign": m.sign, "order": m.order, "frequency_hz": m.frequency_hz,
-                        "excess_db": m.excess_db, "z": m.z, "speed_kmh": {"min": m.speed_kmh[0], "max": m.speed_kmh[1]},
+                        "excess_db": m.excess_db, "z": m.z, "width_hz": m.width_hz,
+                        "speed_kmh": {"min": m.speed_kmh[0], "max": m.speed_kmh[1]},
                         "channels": list(m.channels), "description": m.describe()} for m in components],
     }
 

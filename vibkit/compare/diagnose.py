@@ -62,7 +62,7 @@ class Finding:
                              "frequency_hz": self.component.frequency_hz,
                              "speed_kmh": {"min": self.component.speed_kmh[0], "max": self.component.speed_kmh[1]},
                              "channels": list(self.component.channels), "excess_db": self.component.excess_db,
-                             "z": self.component.z}}
+                             "z": self.component.z, "width_hz": self.component.width_hz}}
 
 
 @dataclass(frozen=True, slots=True, eq=False)
