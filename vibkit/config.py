@@ -355,7 +355,7 @@ def _parse_config(data: Mapping[str, Any], source: str) -> ModelConfig:
             if key not in t and key != "modes":
                 raise ConfigError(f"{tw}: missing key {key!r}")
             if key in t and not isinstance(t[key], list):
-                raise ConfigError(f"{tw}: {key} must be a list of numbers")
+                raise ConfigError(f"{tw}: {key} must be a list of " + ("[[modes]] names" if key == "modes" else "numbers"))
         transfer.append(_build(TransferSpec, t, tw))
     seen = [t.channel for t in transfer]
     for ch in seen:
