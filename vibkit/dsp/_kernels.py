@@ -92,6 +92,33 @@ def invert_revs(ref_t: NDArray[np.float64], ref_f: NDArray[np.float64], ref_cum:
 
 
 @numba.njit(**_NJIT)
+def _bspline_at(coef: NDArray[np.float64], x: float) -> float:
+    n = coef.shape[0]
+    i = int(np.floor(x))
+    s = x - i
+    s2 = s * s
+    s3 = s2 * s
+    w0 = (1.0 - s) ** 3 / 6.0
+    w1 = (4.0 - 6.0 * s2 + 3.0 * s3) / 6.0
+    w2 = (1.0 + 3.0 * s + 3.0 * s2 - 3.0 * s3) / 6.0
+    w3 = s3 / 6.0
+    if i >= 1 and i + 2 < n:  # fast path, no boundary
+        return w0 * coef[i - 1] + w1 * coef[i] + w2 * coef[i + 1] + w3 * coef[i + 2]
+    acc = 0.0
+    period = 2 * (n - 1) if n > 1 else 1
+    for j, w in ((i - 1, w0), (i, w1), (i + 1, w2), (i + 2, w3)):
+        jj = 0
+        if n > 1:
+            jj = j % period
+            if jj < 0:
+                jj += period
+            if jj >= n:
+                jj = period - jj
+        acc += w * coef[jj]
+    return acc
+
+
+@numba.njit(**_NJIT)
 def bspline_eval_at(coef: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
     """Cubic B-spline interpolation at fractional sample indices `u` (local, 4 coefficients each).
 
@@ -99,32 +126,9 @@ def bspline_eval_at(coef: NDArray[np.float64], u: NDArray[np.float64]) -> NDArra
     (``scipy.ndimage.spline_filter1d(x, order=3, mode="mirror")``), so the result passes exactly
     through the samples; indices beyond the ends are mirrored.
     """
-    n = coef.shape[0]
     out = np.empty(u.shape[0], dtype=np.float64)
     for k in range(u.shape[0]):
-        x = u[k]
-        i = int(np.floor(x))
-        s = x - i
-        s2 = s * s
-        s3 = s2 * s
-        w0 = (1.0 - s) ** 3 / 6.0
-        w1 = (4.0 - 6.0 * s2 + 3.0 * s3) / 6.0
-        w2 = (1.0 + 3.0 * s + 3.0 * s2 - 3.0 * s3) / 6.0
-        w3 = s3 / 6.0
-        acc = 0.0
-        for j, w in ((i - 1, w0), (i, w1), (i + 1, w2), (i + 2, w3)):
-            # mirror without repeating the edge sample (scipy.ndimage "mirror")
-            if n == 1:
-                jj = 0
-            else:
-                period = 2 * (n - 1)
-                jj = j % period
-                if jj < 0:
-                    jj += period
-                if jj >= n:
-                    jj = period - jj
-            acc += w * coef[jj]
-        out[k] = acc
+        out[k] = _bspline_at(coef, u[k])
     return out
 
 
@@ -154,33 +158,6 @@ def ridge_path(score: NDArray[np.float64], jump: int) -> NDArray[np.int64]:
     for t in range(nt - 1, 0, -1):
         path[t - 1] = back[t, path[t]]
     return path
-
-
-@numba.njit(**_NJIT)
-def _bspline_at(coef: NDArray[np.float64], x: float) -> float:
-    n = coef.shape[0]
-    i = int(np.floor(x))
-    s = x - i
-    s2 = s * s
-    s3 = s2 * s
-    w0 = (1.0 - s) ** 3 / 6.0
-    w1 = (4.0 - 6.0 * s2 + 3.0 * s3) / 6.0
-    w2 = (1.0 + 3.0 * s + 3.0 * s2 - 3.0 * s3) / 6.0
-    w3 = s3 / 6.0
-    if i >= 1 and i + 2 < n:  # fast path, no boundary
-        return w0 * coef[i - 1] + w1 * coef[i] + w2 * coef[i + 1] + w3 * coef[i + 2]
-    acc = 0.0
-    period = 2 * (n - 1) if n > 1 else 1
-    for j, w in ((i - 1, w0), (i, w1), (i + 1, w2), (i + 2, w3)):
-        jj = 0
-        if n > 1:
-            jj = j % period
-            if jj < 0:
-                jj += period
-            if jj >= n:
-                jj = period - jj
-        acc += w * coef[jj]
-    return acc
 
 
 @numba.njit(**_NJIT)
