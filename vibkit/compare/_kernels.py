@@ -116,24 +116,32 @@ def spectra_to_orders(psd: NDArray, freqs: NDArray, wheel_hz: NDArray, orders: N
     return out
 
 
+def running_median(values: NDArray, size: int, *, mode: str = "mirror", min_finite: int = 1) -> NDArray[np.float64]:
+    """Running median of each row of `values` (n_bins, n) over `size` columns; NaN cells stay NaN.
+
+    NaN cells enter the window as the row's median (so they neither raise nor lower it); a row with
+    fewer than `min_finite` finite cells is NaN throughout. `mode` is ``scipy.ndimage``'s edge rule.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    out = np.full(v.shape, np.nan)
+    for b in range(v.shape[0]):
+        ok = np.isfinite(v[b])
+        if ok.sum() < max(1, min_finite):
+            continue
+        filled = np.where(ok, v[b], np.median(v[b, ok]))
+        out[b] = np.where(ok, ndimage.median_filter(filled, size=size, mode=mode), np.nan)
+    return out
+
+
 def running_floor(power: NDArray, half_width: int, dof: NDArray) -> NDArray[np.float64]:
     """Robust local floor of `power` (n_bins, n): running median over +-`half_width` columns.
 
     The median of a chi-square(dof)/dof estimate lies below its mean by (1 - 2/(9 dof))^3
     (Wilson-Hilferty), so the median is divided by that factor to give the floor's mean level.
     """
-    p = np.where(np.isfinite(power), power, np.nan)
-    out = np.full(p.shape, np.nan)
-    for b in range(p.shape[0]):
-        row = p[b]
-        ok = np.isfinite(row)
-        if not ok.any():
-            continue
-        filled = np.where(ok, row, np.nanmedian(row))
-        med = ndimage.median_filter(filled, size=2 * half_width + 1, mode="mirror")
-        d = max(float(dof[b]), 1.0)
-        out[b] = np.where(ok, med / (1.0 - 2.0 / (9.0 * d)) ** 3, np.nan)
-    return out
+    med = running_median(power, 2 * half_width + 1)
+    d = np.maximum(np.asarray(dof, dtype=np.float64), 1.0)
+    return med / ((1.0 - 2.0 / (9.0 * d)) ** 3)[:, None]
 
 
 def relative_max_filter(power: NDArray, axis_values: NDArray, rel: float, step: float) -> NDArray[np.float64]:

@@ -164,15 +164,7 @@ HUMP_MAX_MODEL_OVER_DB = 3.0  # a hump whose centre half holds a model line this
 
 def _smooth(d: NDArray, w: int) -> NDArray[np.float64]:
     """Running median of each row of `d` over `w` columns (a line narrower than w/2 columns does not move it)."""
-    from scipy import ndimage
-
-    out = np.full(d.shape, np.nan)
-    for b in range(d.shape[0]):
-        ok = np.isfinite(d[b])
-        if ok.sum() >= w:
-            filled = np.where(ok, d[b], np.median(d[b, ok]))
-            out[b] = np.where(ok, ndimage.median_filter(filled, size=w, mode="nearest"), np.nan)
-    return out
+    return K.running_median(d, w, mode="nearest", min_finite=w)
 
 
 def _humps(c: ChannelComparison, alpha: float, source: str) -> list[MismatchComponent]:
