@@ -213,7 +213,7 @@ def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
     (f_n, zeta) is shared by the channels, each with its own amplitude A and level offset c (+-3 dB).
     The fit is in dB so that every frequency of the window counts alike, whatever its level.
     """
-    from .mismatch import _smooth
+    from .mismatch import broadband_level
 
     f0 = comp.frequency_hz
     half_bw = max(0.2 * f0, comp.width_hz)
@@ -225,10 +225,7 @@ def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
             f = c.frequency_hz
             sel = (f > f0 - half_bw) & (f < f0 + half_bw)
             top = c.measured_f if trial is None else trial[k].channel(c.channel).model_f
-            with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                pt = np.nanmedian(_smooth(top[:, sel], 5), axis=0)
-                p0 = np.nanmedian(_smooth(c.model_f[:, sel], 5), axis=0)
+            pt, p0 = broadband_level(top[:, sel]), broadband_level(c.model_f[:, sel])
             ok = np.isfinite(pt) & np.isfinite(p0) & (pt > 0) & (p0 > 0)
             if ok.sum() >= 8:
                 ref = float(np.median(p0[ok]))
@@ -308,13 +305,11 @@ def component_ratio(comp: MismatchComponent, before: Sequence[Comparison], trial
 
 def _hump_ratio(comp: MismatchComponent, before: Any, trial: Any) -> float | None:
     """(P_meas - P_0) / (P_trial - P_0) summed over the hump's half-power band (line-free broadband levels)."""
-    from .mismatch import _smooth
+    from .mismatch import broadband_level
 
     f = before.frequency_hz
     sel = np.abs(f - comp.frequency_hz) <= max(0.5 * comp.width_hz, 2.0 * float(f[1] - f[0]))
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        pm, p0, p1 = (np.nanmedian(_smooth(x[:, sel], 5), axis=0) for x in (before.measured_f, before.model_f, trial.model_f))
+    pm, p0, p1 = (broadband_level(x[:, sel]) for x in (before.measured_f, before.model_f, trial.model_f))
     ex = float(np.nansum(np.clip(pm - p0, 0, None)))
     add = float(np.nansum(np.clip(p1 - p0, 0, None)))
     return ex / add if add > 0 and ex > 0 else None

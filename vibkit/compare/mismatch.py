@@ -167,9 +167,18 @@ def _smooth(d: NDArray, w: int) -> NDArray[np.float64]:
     return K.running_median(d, w, mode="nearest", min_finite=w)
 
 
+def broadband_level(p: NDArray, w: int = 5) -> NDArray[np.float64]:
+    """Line-free broadband level of a map block (n_bins, n): speed-median of its `w`-column running median."""
+    with warnings.catch_warnings():  # a column NaN in every speed bin stays NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(_smooth(p, w), axis=0)
+
+
 def _humps(c: ChannelComparison, alpha: float, source: str) -> list[MismatchComponent]:
     """Broad fixed-frequency excesses of one channel (see the module docstring)."""
-    _d, lm, ls, lf, axis = _residuals(c, "frequency", "excess")
+    axis = c.frequency_hz
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lm, ls, lf = 10 * np.log10(c.measured_f), 10 * np.log10(c.model_f), 10 * np.log10(c.floor_f)
     d = lm - ls  # a hump is broadband against the model's broadband (not against a floor wider than itself)
     n_valid = int(np.isfinite(d).any(axis=0).sum())
     widths = [w for w in HUMP_WIDTHS if 8 * w <= n_valid]
