@@ -124,7 +124,7 @@ def check_recordings(recordings: Sequence[Recording], config: ModelConfig) -> No
         for ch in chans:
             if abs(r[ch].fs - ref[ch].fs) > 1e-9 * ref[ch].fs:
                 raise ParameterError(f"{n}: channel {ch!r} is sampled at {r[ch].fs:g} Hz but {names[0]} at {ref[ch].fs:g} Hz; "
-                                     "recordings diagnosed together must share sample rates")
+                                     "recordings compared together (runs diagnosed and their references) must share sample rates")
         d0, d1 = ref.metadata.get("drivetrain"), r.metadata.get("drivetrain")
         if d0 is not None and d1 is not None and str(d0) != str(d1):
             raise ParameterError(f"{n}: drivetrain {d1!r} differs from {names[0]}'s {d0!r}; diagnose recordings of one drivetrain")

@@ -152,12 +152,12 @@ def with_reference(config: ModelConfig, references: Recording | Sequence[Recordi
     The curves are estimated with `reference_config` (the reference run's own model, default
     `config`; its response channels must include those of `config`) and correct the paths through
     `config`'s known modes (a mode added later is not corrected). With `like` (the run to compare),
-    every reference must share its sample rates, or the curve would not cover the band compared.
+    every reference must share its drivetrain and sample rates (:func:`check_recordings`), or the
+    curve would not cover the band compared.
     """
     import dataclasses
 
     from .diagnose import check_recordings
-    from .overlay import response_channels
 
     refs = [references] if isinstance(references, Recording) else list(references)
     rcfg = reference_config if reference_config is not None else config
@@ -165,13 +165,8 @@ def with_reference(config: ModelConfig, references: Recording | Sequence[Recordi
     if missing:
         where = f"reference config {rcfg.source}" if rcfg.source else "the reference config"
         raise ParameterError(f"{where} lacks response channel(s) {', '.join(map(repr, missing))} of the config diagnosed")
-    if like is not None:
-        for r in refs:
-            for ch in response_channels(like, config):
-                if ch in r and abs(r[ch].fs - like[ch].fs) > 1e-9 * like[ch].fs:
-                    raise ParameterError(f"reference {r.source_name or 'recording'}: channel {ch!r} is sampled at "
-                                         f"{r[ch].fs:g} Hz but {like.source_name or 'the recording'} at "
-                                         f"{like[ch].fs:g} Hz; a reference run must share the sample rates")
+    if like is not None:  # the references and the run compared: one drivetrain, the same sample rates
+        check_recordings([like, *refs], config)
     check_recordings(refs, rcfg)
     cal = calibrate_transfer(refs, rcfg.replace(transfer=()))
     names = tuple(m.name for m in config.modes)
