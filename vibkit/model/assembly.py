@@ -39,7 +39,7 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config import ModelConfig
+from ..config import ModelConfig, ModeSpec
 from ..errors import ConfigError, nearest
 from .params import (
     MODE_COUPLING_KEYS,
@@ -219,13 +219,7 @@ class DrivetrainModel:
                     sensor.body,
                 )
         for mode in cfg.modes:
-            if sensor.name in mode.participation:
-                phi = float(mode.participation[sensor.name])
-            elif sensor.body == "housing":
-                phi = _DIR_PARTICIPATION[d]
-            else:
-                phi = 0.0
-            row[i(f"q_{mode.name}")] += phi
+            row[i(f"q_{mode.name}")] += mode_participation(mode, sensor)
         return row, np.zeros(n)
 
     def stress_row(self, name: str) -> NDArray[np.float64]:
@@ -238,10 +232,7 @@ class DrivetrainModel:
         p = self.params
         row = np.zeros(self.ndof)
         for mode in self.config.modes:
-            s = mode.participation.get(
-                name, p["stress_coefficients"].get(mode.name, p["stress_modal_mpa_per_mm"])
-            )
-            row[self.index(f"q_{mode.name}")] += float(s) * 1e3  # MPa/mm -> MPa/m
+            row[self.index(f"q_{mode.name}")] += stress_coefficient(mode, name, p) * 1e3  # MPa/mm -> MPa/m
         # F_bracket: the force of the link on the housing, positive upwards (traction loads it positive)
         row -= (
             p["stress_bracket_mpa_per_kn"]
@@ -250,6 +241,20 @@ class DrivetrainModel:
             * self.j_bracket
         )
         return row
+
+
+def mode_participation(mode: ModeSpec, sensor: Sensor) -> float:
+    """A mode's participation at `sensor`: the [[modes]] entry, else 1.0 z / 0.6 y / 0.4 x on the housing, else 0."""
+    if sensor.name in mode.participation:
+        return float(mode.participation[sensor.name])
+    return _DIR_PARTICIPATION[sensor.direction] if sensor.body == "housing" else 0.0
+
+
+def stress_coefficient(mode: ModeSpec, name: str, params: ModelParams) -> float:
+    """A mode's stress at stress channel `name` (MPa per mm of modal coordinate): [[modes]] entry, else
+    ``stress_coefficients.<mode>``, else ``stress_modal_mpa_per_mm``."""
+    return float(mode.participation.get(
+        name, params["stress_coefficients"].get(mode.name, params["stress_modal_mpa_per_mm"])))
 
 
 def _check_modes(config: ModelConfig) -> None:

@@ -490,7 +490,7 @@ def _add_contact_modes(y: NDArray, contact: NDArray, fs: float, modes: list, sen
     """
     from scipy.signal import sosfilt
 
-    from .assembly import _DIR_PARTICIPATION
+    from .assembly import mode_participation, stress_coefficient
 
     p = model.params
     f_dyn = contact.astype(np.float64).sum(axis=1) - 2.0 * model.quantities["static_wheel_load_n"]
@@ -500,16 +500,14 @@ def _add_contact_modes(y: NDArray, contact: NDArray, fs: float, modes: list, sen
         sos_q, sos_a = contact_mode_sos(m.freq_hz, m.damping_ratio, p["housing_modal_mass_kg"], fs)
         acc = None
         for k, s in enumerate(sensors):
-            default = _DIR_PARTICIPATION.get(s.direction, 1.0) if s.body == "housing" else 0.0
-            phi = float(m.participation.get(s.name, default))
+            phi = mode_participation(m, s)
             if phi:
                 acc = sosfilt(sos_a, f_dyn) if acc is None else acc
                 y[:, k] += (phi * acc).astype(y.dtype)
         if stress:
             q = sosfilt(sos_q, f_dyn)
             for k, name in enumerate(stress, start=len(sensors)):
-                c = float(m.participation.get(name, p["stress_coefficients"].get(m.name, p["stress_modal_mpa_per_mm"])))
-                y[:, k] += (c * 1e3 * q).astype(y.dtype)
+                y[:, k] += (stress_coefficient(m, name, p) * 1e3 * q).astype(y.dtype)
 
 
 def _interp_extrap(t: NDArray, tp: NDArray, yp: NDArray, slope: NDArray) -> NDArray:
