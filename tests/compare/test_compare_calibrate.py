@@ -73,3 +73,22 @@ def test_diagnose_reports_the_refit_and_its_config_reproduces_it(case) -> None:
     assert again.misfit == pytest.approx(res.misfit_after, abs=1e-9)
     off = diagnose(rec, start, simulator=toy_simulate, speeds=[sp], calibrate_levels=False)
     assert off.calibration is None and off.misfit_after == off.misfit_before
+
+
+def test_a_line_the_test_article_lacks_is_brought_down_to_the_floor(case) -> None:
+    """The model's polygon line stands 20-40 dB above a measurement that has none: the censored ratio
+    (measured floor / model line) lowers it until the misfit it made is gone; the other lines stay."""
+    start, _rec, sp, _run = case
+    rec = toy_recording(start.with_excitations(polygon_amplitudes_mm=(1e-5,)), fs=10_000.0, seed=3)
+
+    def run(cfg):
+        c = compare(rec, cfg, simulator=toy_simulate, speed=sp)
+        return (c,), c.misfit, 1
+
+    before, mis0, _ = run(start)
+    assert mis0 > 10.0  # the polygon line the recording lacks is the misfit
+    cal = calibrate(start, before, run, iterations=3)
+    amp = cal.config.excitations.polygon_amplitudes_mm[0]
+    assert amp < 0.1 * 0.01  # at least 20 dB down from the toy's default 0.01 mm
+    assert cal.misfit < 0.2 * mis0
+    assert not any(c["parameter"].startswith("excitations.mesh") for c in cal.changes)

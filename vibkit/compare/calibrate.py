@@ -13,7 +13,8 @@ cells of measured / model power (robust to other content sharing a few of the ce
 
 - a line the config lists (``mesh_harmonics``, ``pinion_orders``, ``polygon_orders``,
   ``torque_ripple_harmonics``): the cells of its order column (+-1 order bin) in every channel and
-  speed bin where the measurement stands above its floor;
+  speed bin where the measurement stands above its floor or the model's line above the measured
+  floor (there the floor bounds the line: a line the test article lacks is brought down to it);
 - a known mode ([[modes]]) at one channel: its participation at that channel from the cells within
   its half-power band (at least 3 frequency cells, at most +-5 %), in every speed bin.
 
@@ -93,7 +94,13 @@ def calibrate(config: ModelConfig, before: Sequence[Comparison],
 
 # -- one least-squares step ----------------------------------------------------------------------
 def _line_ratio(comparisons: Sequence[Comparison], order: float) -> float | None:
-    """Median measured/model power at the order column `order` (+-1 bin) where the measurement shows a line."""
+    """Median measured/model power at the order column `order` (+-1 bin) where either shows a line.
+
+    The cells are the misfit's signal cells: the measurement significantly above its reference, or
+    the model's line significantly above the measured floor. Where only the model shows the line the
+    measured power is the floor, an upper bound of the line's: the ratio brings the line down to it
+    (a censored estimate; a line the test article lacks is not left 30-50 dB too high).
+    """
     vals: list[np.ndarray] = []
     for cmp in comparisons:
         for c in cmp.channels:
@@ -105,9 +112,9 @@ def _line_ratio(comparisons: Sequence[Comparison], order: float) -> float | None
                 warnings.simplefilter("ignore", RuntimeWarning)
                 pm = np.nanmax(c.measured_o[:, sl], axis=1)
                 ps = np.nanmax(c.model_o[:, sl], axis=1)
-                ref = c.floor_o[:, i]
+                ref, mfl = c.floor_o[:, i], c.meas_floor_o[:, i]
                 thr = 10 ** (c.z_crit * np.sqrt(2.0) * c.sigma_db_o / 10)
-            ok = np.isfinite(pm) & np.isfinite(ps) & (ps > 0) & (pm > ref * thr)
+            ok = np.isfinite(pm) & np.isfinite(ps) & (ps > 0) & ((pm > ref * thr) | (ps > mfl * thr))
             if ok.any():
                 vals.append(pm[ok] / ps[ok])
     if not vals:
