@@ -141,3 +141,27 @@ def test_recording_without_speed_is_an_error() -> None:
     rec = Recording((Channel("GB_Z", np.zeros(100), 100.0, "m/s^2", "acceleration"),))
     with pytest.raises(ParameterError):
         OperatingProfile.from_recording(rec, cfg)
+
+
+def test_a_torque_channel_drives_the_model_with_its_quasi_static_part() -> None:
+    """Torque-shaft noise (white, 30 N*m RMS at 5120 Hz) must not reach the model's input (sampled on a
+    100 Hz speed grid it aliased into the 40-60 Hz suspension modes); a 0.3 Hz traction swing must."""
+    from vibkit.model.profiles import QUASI_STATIC_TORQUE_HZ
+
+    fs, dur = 5120.0, 10.0
+    t = np.arange(int(fs * dur)) / fs
+    rng = np.random.default_rng(1)
+    swing = 1000.0 + 200.0 * np.sin(2 * np.pi * 0.3 * t)
+    tq = Channel("TORQUE", swing + 30.0 * rng.standard_normal(t.size), fs, "N*m", "torque")
+    grid = np.arange(0.0, dur, 0.01)
+    ref = SpeedReference.from_speed_kmh(grid, np.full(grid.size, 200.0), wheel_radius_m=0.43)
+    p = OperatingProfile.from_speed(ref, torque=tq)
+    want = np.interp(grid, t, swing)
+    inner = (grid > 1.0) & (grid < dur - 1.0)  # away from the filter's ends
+    assert np.max(np.abs(p.torque_nm - want)[inner]) < 0.02 * 200.0  # the swing within 2 %
+    assert np.std((p.torque_nm - want)[inner]) < 1.0  # noise 30 -> < 1 N*m RMS
+    raw = OperatingProfile.from_speed(ref, torque=tq, torque_lowpass_hz=None)  # the grid's anti-alias only
+    assert 1.0 < np.std((raw.torque_nm - want)[inner]) < 30.0
+    assert QUASI_STATIC_TORQUE_HZ < 6.0  # below the drivetrain's first torsional mode
+    with pytest.raises(ParameterError, match="torque_lowpass_hz"):
+        OperatingProfile.from_speed(ref, torque=tq, torque_lowpass_hz=0.0)

@@ -15,7 +15,11 @@ from ..errors import ParameterError
 from ..recording import Channel, Recording
 from ..units import conversion_factor
 
-__all__ = ["OperatingProfile"]
+__all__ = ["QUASI_STATIC_TORQUE_HZ", "OperatingProfile"]
+
+# the motor torque that drives the model from a torque-shaft channel: its part below this (traction
+# control acts over seconds; the drivetrain's first torsional mode lies above 5 Hz)
+QUASI_STATIC_TORQUE_HZ = 2.0
 
 ProfileKind = Literal["traction-cruise-coast-braking", "constant", "run-up"]
 
@@ -82,9 +86,20 @@ class OperatingProfile:
     # -- constructors --------------------------------------------------------------------------------
     @classmethod
     def from_speed(
-        cls, speed: SpeedReference, *, torque: Channel | float | None = None
+        cls, speed: SpeedReference, *, torque: Channel | float | None = None,
+        torque_lowpass_hz: float | None = QUASI_STATIC_TORQUE_HZ,
     ) -> OperatingProfile:
-        """Profile from a measured speed reference and optionally a torque channel or a constant."""
+        """Profile from a measured speed reference and optionally a torque channel or a constant.
+
+        A torque channel is low-pass filtered (zero-phase Butterworth, order 4) before it is sampled on
+        the speed reference's time grid: at `torque_lowpass_hz` (default ``QUASI_STATIC_TORQUE_HZ``, its
+        quasi-static part: above it a torque shaft measures the drivetrain's own torsional response,
+        which the model computes, and the sensor's noise, which would shake the model's suspension
+        modes), and never above 0.4 x the grid's sampling rate (sampling a noisy signal on a coarse
+        grid aliases its noise into the input). ``None``: the grid's limit only.
+        """
+        if torque_lowpass_hz is not None and not torque_lowpass_hz > 0:
+            raise ParameterError(f"{torque_lowpass_hz=} must be > 0")
         t = speed.t
         if torque is None:
             tq = None
@@ -94,7 +109,17 @@ class OperatingProfile:
             good = np.isfinite(vals)
             if not good.any():
                 raise ParameterError(f"torque channel {torque.name!r} holds no finite sample")
-            tq = np.interp(t, torque.time[good], vals[good])
+            tt = torque.time
+            vals = np.interp(tt, tt[good], vals[good])  # gaps bridged before filtering
+            grid_fs = (t.size - 1) / (t[-1] - t[0]) if t.size > 1 and t[-1] > t[0] else torque.fs
+            cut = min(0.4 * grid_fs, torque_lowpass_hz if torque_lowpass_hz is not None else math.inf)
+            # (a record shorter than two periods of the cut-off would only have its ends smeared)
+            if cut < 0.45 * torque.fs and cut * (tt[-1] - tt[0]) >= 2.0:
+                from scipy import signal
+
+                sos = signal.butter(4, cut, fs=torque.fs, output="sos")
+                vals = signal.sosfiltfilt(sos, vals, padlen=min(vals.size - 1, int(3 * torque.fs / cut)))
+            tq = np.interp(t, tt, vals)
         else:
             tq = np.full(t.shape, float(torque))
         return cls(t, speed.wheel_hz, tq, speed.wheel_radius_m)
