@@ -136,8 +136,14 @@ class ModeSpec:
     # "coupled": a degree of freedom of the assembled drivetrain (inertially coupled to the housing);
     # "contact": driven one way by the dynamic wheel-rail force, not feeding back (vibkit.model.simulate)
     drive: Literal["coupled", "contact"] = "coupled"
+    # share (0-1) of the mode's modal stiffness that is the gear mesh's: with [structure]
+    # torque_dependent_stiffness its frequency follows the mesh stiffness at the run's mean torque,
+    # f = freq_hz sqrt(1 + mesh_share (k(T) / k(T_ref) - 1)); freq_hz holds at the reference torque
+    mesh_share: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.mesh_share, (int, float)) and 0.0 <= self.mesh_share <= 1.0):
+            raise ConfigError(f"[[modes]] {self.name!r}: mesh_share={self.mesh_share!r} must be in [0, 1]")
         if self.drive not in ("coupled", "contact"):
             raise ConfigError(f"[[modes]] {self.name!r}: drive={self.drive!r} must be 'coupled' or 'contact'")
         if not (self.freq_hz > 0 and math.isfinite(self.freq_hz)):
@@ -427,7 +433,7 @@ def dumps_config(cfg: ModelConfig) -> str:
     for m in cfg.modes:
         out.append("[[modes]]")
         for k, v in dataclasses.asdict(m).items():
-            if (k == "participation" and not v) or (k == "drive" and v == "coupled"):
+            if (k == "participation" and not v) or (k == "drive" and v == "coupled") or (k == "mesh_share" and v == 0.0):
                 continue
             out.append(f"{_key(k)} = {_toml_value(v)}")
         out.append("")

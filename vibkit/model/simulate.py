@@ -6,6 +6,7 @@ import logging
 import math
 import warnings
 from collections.abc import Callable, Mapping
+import dataclasses
 from dataclasses import dataclass, field
 from fractions import Fraction
 from types import MappingProxyType
@@ -29,10 +30,10 @@ from .components import (
     motor_torque_from_speed,
 )
 from .integrator import TERM_NAMES, newmark_chunk, newmark_matrices
-from .params import model_params
+from .params import ModelParams, model_params, torque_stiffness_factor
 from .profiles import OperatingProfile
 
-__all__ = ["ModelResponse", "SimulationError", "run_model", "simulate"]
+__all__ = ["ModelResponse", "SimulationError", "modes_at_torque", "run_model", "simulate"]
 
 log = logging.getLogger(__name__)
 
@@ -673,6 +674,27 @@ def _tacho(profile: OperatingProfile, spec: OutputSpec, ppr: int) -> NDArray[np.
     return 5.0 * level
 
 
+def modes_at_torque(config: ModelConfig, profile: OperatingProfile, params: ModelParams | None = None) -> ModelConfig:
+    """`config` with the frequency of each mode that has a ``mesh_share`` set to the profile's mean torque.
+
+    Only with ``[structure] torque_dependent_stiffness``: ``f = freq_hz sqrt(1 + s (k(T)/k(T_ref) - 1))``
+    with the seed-003 mesh-stiffness trend ``k`` (vibkit.model.params.torque_stiffness_factor), ``T`` the
+    mean |torque| of the profile (the motor characteristic's when it has none) and ``T_ref`` the
+    model's ``reference_torque_nm``. A run whose torque changes keeps one frequency (its mean's).
+    """
+    if not config.structure.torque_dependent_stiffness or not any(m.mesh_share > 0 for m in config.modes):
+        return config
+    p = model_params(config) if params is None else params
+    if profile.torque_nm is not None:
+        t_mean = float(np.mean(np.abs(profile.torque_nm)))
+    else:
+        t_mean = float(np.mean(np.abs(motor_torque_from_speed(profile.t, profile.wheel_hz, build_model(config, p)))))
+    kfac = float(torque_stiffness_factor(t_mean, p["reference_torque_nm"], kind="mesh"))
+    modes = tuple(dataclasses.replace(m, freq_hz=m.freq_hz * math.sqrt(max(1.0 + m.mesh_share * (kfac - 1.0), 0.01)))
+                  if m.mesh_share > 0 else m for m in config.modes)
+    return config.replace(modes=modes)
+
+
 def simulate(
     config: ModelConfig,
     profile: OperatingProfile,
@@ -743,7 +765,7 @@ def simulate(
     if config.transfer:
         return _simulate_with_transfer(config, profile, fs_out=fs_out, template=template, seed=seed, progress=progress)
     params = model_params(config)
-    model = build_model(config, params)
+    model = build_model(modes_at_torque(config, profile, params), params)
     specs = _output_specs(config, profile, float(fs_out), template, params)
     sig_specs = [s for s in specs if s.kind in ("acceleration", "stress")]
     if template is not None and sig_specs:
