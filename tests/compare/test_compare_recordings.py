@@ -92,8 +92,10 @@ def test_concealed_physics_is_the_first_finding(names) -> None:
     assert first.physics == truth["physics"], first.evidence
     _check(first.physics, dict(first.parameters), truth)
     assert res.misfit_after < res.misfit_before
-    if first.physics != "torque_dependent_stiffness":  # its evidence lies across recordings, not in one ridge
-        assert first.local_misfit_after < 0.5 * first.local_misfit_before, (first.local_misfit_before, first.local_misfit_after)
+    # the term explains its own cells: a ridge's halve; the torque pair's mode (evidence across the runs,
+    # its cells shared with the model's mesh-path error) by the acceptance rule's quarter
+    limit = 0.75 if first.physics == "torque_dependent_stiffness" else 0.5
+    assert first.local_misfit_after < limit * first.local_misfit_before, (first.local_misfit_before, first.local_misfit_after)
 
 
 @pytest.mark.parametrize("name", ["control_cruise", "control_runup"])

@@ -127,8 +127,16 @@ def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
     if ph == "wheelset_flexibility":
         return config.with_structure(wheelset_flexible=True), {"wheelset_flexible": True, "near_hz": p.get("near_hz")}
     if ph == "torque_dependent_stiffness":
-        return config.with_structure(torque_dependent_stiffness=True), {"torque_dependent_stiffness": True,
-                                                                        "peaks_hz": p.get("peaks_hz")}
+        cfg = config.with_structure(torque_dependent_stiffness=True)
+        out: dict[str, Any] = {"torque_dependent_stiffness": True, "peaks_hz": p.get("peaks_hz")}
+        fitted = mesh_share_fit(config, p) if p.get("mode") and p.get("runs") else None
+        if fitted is not None:
+            f_ref, share = fitted
+            modes = tuple(dataclasses.replace(m, freq_hz=round(f_ref, 2), mesh_share=round(share, 4))
+                          if m.name == p["mode"] else m for m in cfg.modes)
+            cfg = cfg.replace(modes=modes)
+            out |= {"mode": p["mode"], "freq_hz": round(f_ref, 2), "mesh_share": round(share, 4)}
+        return cfg, out
     if ph == "track_irregularity":
         return config.with_excitations(rail_irregularity=True), {"rail_irregularity": True}
     if ph == "structural_mode":
@@ -150,6 +158,33 @@ def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
                                                     "name": name, **({"replaces": replaces} if replaces else {}),
                                                     **({"participation": part} if part else {})}
     raise ValueError(f"no term for physics {ph!r}")
+
+
+def mesh_share_fit(config: ModelConfig, p: Mapping[str, Any]) -> tuple[float, float] | None:
+    """(freq_hz at the reference torque, mesh_share) of mode ``p["mode"]`` from its peaks at several torques.
+
+    ``p["runs"]`` holds (mean torque, measured resonance peak) per run; the mode is put at the peaks:
+    ``f^2 = a + b k(T)/k(T_ref)`` (k: the seed-003 mesh-stiffness trend) by least squares, ``f_ref^2 =
+    a + b`` and ``mesh_share = b / (a + b)`` clipped to [0, 1]. (The model's own peak is no guide: the
+    swept line's maximum in its map moves with the transfer path around the mode.) None when the runs
+    do not span two torques or the mode is unknown.
+    """
+    from ..model.params import model_params, torque_stiffness_factor
+
+    mode = next((m for m in config.modes if m.name == p["mode"]), None)
+    runs = [(float(r[0]), float(r[1])) for r in p["runs"] if float(r[1]) > 0]
+    if mode is None or len({round(t) for t, _ in runs}) < 2:
+        return None
+    t_ref = float(model_params(config)["reference_torque_nm"])
+    k = np.array([float(torque_stiffness_factor(t, t_ref, kind="mesh")) for t, _ in runs])
+    f2 = np.array([f**2 for _, f in runs])
+    a, b = np.linalg.lstsq(np.column_stack([np.ones_like(k), k]), f2, rcond=None)[0]
+    if not a + b > 0:
+        return None
+    share = float(np.clip(b / (a + b), 0.0, 1.0))
+    # with the share clipped, the reference frequency that fits the runs best on its own
+    f_ref = float(np.sqrt(np.mean(f2 / (1.0 + share * (k - 1.0)))))
+    return f_ref, share
 
 
 def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],

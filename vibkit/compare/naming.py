@@ -509,5 +509,7 @@ def torque_candidates(config: ModelConfig, comparisons: Sequence[Comparison]) ->
           f"it moves {shift_m:+.0f} Hz with torque while the model's moves {shift_s:+.0f} Hz; a fixed mode cannot move, "
           "a mesh/bearing stiffness that grows with load can: torque_dependent_stiffness")
     return [Candidate("torque_dependent_stiffness",
-                      {"mode": m.name, "peaks_hz": {f"{lo.mean_torque_nm:.0f}_nm": pm[0], f"{hi.mean_torque_nm:.0f}_nm": pm[1]}},
+                      {"mode": m.name, "peaks_hz": {f"{lo.mean_torque_nm:.0f}_nm": pm[0], f"{hi.mean_torque_nm:.0f}_nm": pm[1]},
+                       # (torque, measured peak) per run: what the mode's mesh share is fitted to
+                       "runs": [(float(lo.mean_torque_nm), pm[0]), (float(hi.mean_torque_nm), pm[1])]},
                       ev, comp, 0)]
