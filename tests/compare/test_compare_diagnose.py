@@ -137,3 +137,28 @@ def test_bad_options_are_named(base_config) -> None:
         diagnose([], base_config, simulator=toy_simulate)
     with pytest.raises(ParameterError, match="speeds holds 2 references for 1 recordings"):
         diagnose(rec, base_config, simulator=toy_simulate, speeds=[speed_of_rec(rec, base_config)] * 2)
+
+
+def test_an_order_component_must_be_a_line_in_the_order_map(base_config) -> None:
+    """At one speed (cruise) a ridge search can read the flank of a resonance at an order; no
+    order-locked term makes anything but a line. The polygon line the model lacks stands tens of dB
+    above the order spectrum beside it and gets its candidates; the same component moved onto the
+    flank of a mode the model lacks (0.5-1 order off its peak) gets none."""
+    import dataclasses
+
+    from vibkit.compare import locate
+    from vibkit.compare.naming import LINE_SIGMAS, candidates_for, line_prominence
+
+    truth = base_config.with_excitations(polygon_orders=(12, 20), polygon_amplitudes_mm=(0.01, 0.015)).replace(
+        modes=(*base_config.modes, ModeSpec("x", 540.0, 0.03)))
+    rec = toy_recording(truth, fs=10_000.0, v0=220.0, v1=220.0)
+    cmp = compare(rec, base_config, simulator=toy_simulate, speed=speed_of_rec(rec, base_config))
+    line = next(c for c in locate([cmp]) if c.kind == "order" and abs(c.order - 20.0) < 0.1)
+    prom, sig = line_prominence(line, [cmp])
+    assert prom > 10.0 and prom > LINE_SIGMAS * sig
+    assert [c.physics for c in candidates_for(line, base_config, [cmp])][:1] == ["wheel_polygonization"]
+    fw = line.frequency_hz / line.order
+    flank = dataclasses.replace(line, order=24.0, frequency_hz=24.0 * fw)  # 540 Hz mode at 23.9 orders
+    prom_f, sig_f = line_prominence(flank, [cmp])
+    assert prom_f < LINE_SIGMAS * sig_f
+    assert candidates_for(flank, base_config, [cmp]) == []

@@ -3,8 +3,10 @@
 Each component yields a ranked list of :class:`Candidate` (most specific explanation first); the
 diagnosis fits them in that order and keeps the first that the model, refitted, confirms.
 
-Order-locked excess at wheel order ``o`` (after correcting a common order scale, see
-:func:`order_scale`), with the tolerance ``tol = 2 x order step + drift x o`` (drift 0.6 % when the
+Order-locked excess at wheel order ``o`` must be a line in the measured order spectrum (at least
+``LINE_SIGMAS`` cell sigmas above a ring of bins beside it, :func:`line_prominence`: at one speed a
+ridge search also reads the flank of a resonance at an order, and no order-locked term explains
+that). Then (after correcting a common order scale, see :func:`order_scale`), with the tolerance ``tol = 2 x order step + drift x o`` (drift 0.6 % when the
 speed comes from a speed channel, whose wheel radius may be off; 0 with a tacho):
 
 1. ``h * Z`` (mesh harmonic h, Z gear teeth): ``mesh_harmonics`` when h is not modelled;
@@ -30,6 +32,8 @@ mismatch, not left-out physics: it gives no candidate.
 
 from __future__ import annotations
 
+import logging
+import math
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -43,6 +47,10 @@ from .mismatch import MismatchComponent
 from .overlay import Comparison
 
 __all__ = ["PHYSICS", "Candidate", "candidates_for", "order_scale", "torque_candidates", "wheelset_mode_hz"]
+
+log = logging.getLogger(__name__)
+
+LINE_SIGMAS = 3.0  # an order component must stand this many cell sigmas above the order spectrum beside it
 
 PHYSICS = ("wheel_polygonization", "structural_mode", "wheelset_flexibility", "gear_eccentricity", "mesh_harmonics",
            "motor_torque_ripple", "torque_dependent_stiffness", "contact_loss", "track_irregularity", "none")
@@ -167,6 +175,13 @@ def _order_candidates(comp: MismatchComponent, config: ModelConfig, comparisons:
     fw = comp.frequency_hz / max(comp.order, 1e-9)
     res_o = _resolution_orders(comparisons, fw)
     tol = _tol(comp, o, res_o, _drift(comparisons))
+    prom = line_prominence(comp, comparisons)
+    if prom is not None and prom[0] < LINE_SIGMAS * prom[1]:
+        # no order-locked term makes anything but a line: a broad excess that a ridge search read at an
+        # order (the flank of a resonance at one speed) has no order candidate
+        log.info("excess at wheel order %.2f: %.1f dB above the order spectrum beside it (< %g sigma = %.1f dB): "
+                 "not a line, no order candidate", comp.order, prom[0], LINE_SIGMAS, LINE_SIGMAS * prom[1])
+        return []
     if _separable(comp, comparisons):
         locked = (f"locked to wheel order {o:.2f} (pooled Z {comp.z:.1f}; read at a fixed frequency Z "
                   f"{comp.z_other:.1f}, so not a fixed-frequency resonance)")
@@ -435,6 +450,37 @@ def _wheelset_confirmed(config: ModelConfig, comparisons: Sequence[Comparison], 
     ok = best[0] > zc
     return ok, (f"the axle box confirms it: {best[2]:+.1f} dB over the model at {best[1]} (Z {best[0]:.1f} > {zc:.2f})"
                 if ok else f"the axle box does not (best {best[1]}: Z {best[0]:.1f} <= {zc:.2f})")
+
+
+def line_prominence(comp: MismatchComponent, comparisons: Sequence[Comparison]) -> tuple[float, float] | None:
+    """(prominence dB, one cell's sigma dB) of the measured order spectrum at an order component.
+
+    Prominence: the measured level at the component's order (max over +-1 bin, the Hann main lobe) over
+    the median of a ring of 7 bins each side beyond the main lobe and the tolerated order drift,
+    averaged over the component's channels and the speed bins that observe it. An order-locked
+    excitation is a line in the order map (tens of dB on the recordings of recordings/); a resonance
+    or a broadband level error read at one speed is as wide there as in frequency (under 1 dB).
+    """
+    proms: list[float] = []
+    sigs: list[float] = []
+    for cmp in comparisons:
+        for c in cmp.channels:
+            if c.channel not in comp.channels or c.orders.size < 3:
+                continue
+            step = float(c.orders[1] - c.orders[0])
+            i = int(np.argmin(np.abs(c.orders - comp.order)))
+            r0 = max(3, math.ceil(c.drift_rel * comp.order / step) + 3)
+            ring = [j for j in (*range(i - r0 - 6, i - r0 + 1), *range(i + r0, i + r0 + 7)) if 0 <= j < c.orders.size]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                pk = np.nanmax(c.measured_o[:, max(0, i - 1): i + 2], axis=1)
+                rg = np.nanmedian(c.measured_o[:, ring], axis=1)
+            ok = np.isfinite(pk) & np.isfinite(rg) & (rg > 0) & (pk > 0)
+            proms.extend((10 * np.log10(pk[ok] / rg[ok])).tolist())
+            sigs.extend(np.asarray(c.sigma_db_o)[ok].tolist())
+    if not proms:
+        return None
+    return float(np.mean(proms)), float(np.median(sigs))
 
 
 def _separable(comp: MismatchComponent, comparisons: Sequence[Comparison]) -> bool:
