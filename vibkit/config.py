@@ -142,7 +142,7 @@ class ModeSpec:
     mesh_share: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.mesh_share, (int, float)) and 0.0 <= self.mesh_share <= 1.0):
+        if isinstance(self.mesh_share, bool) or not (isinstance(self.mesh_share, (int, float)) and 0.0 <= self.mesh_share <= 1.0):
             raise ConfigError(f"[[modes]] {self.name!r}: mesh_share={self.mesh_share!r} must be in [0, 1]")
         if self.drive not in ("coupled", "contact"):
             raise ConfigError(f"[[modes]] {self.name!r}: drive={self.drive!r} must be 'coupled' or 'contact'")

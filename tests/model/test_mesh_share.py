@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 
 import numpy as np
 import pytest
@@ -18,6 +17,11 @@ from vibkit.compare.fit import mesh_share_fit
 from vibkit.config import ConfigError, ModeSpec, dumps_config, load_config, parse_config
 from vibkit.model import OperatingProfile, build_model
 from vibkit.model.simulate import modes_at_torque
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover (Python 3.10)
+    import tomli as tomllib
 
 K = {500.0: 909.28 / 1108.22, 1000.0: 1.0, 1500.0: 1242.83 / 1108.22}
 
@@ -54,7 +58,7 @@ def test_mesh_share_round_trips_and_bad_values_name_the_mode() -> None:
     again = parse_config(tomllib.loads(dumps_config(cfg)))
     assert next(m for m in again.modes if m.name == "mesh-coupled").mesh_share == 0.23
     assert "mesh_share" not in dumps_config(load_config())  # the default is not written
-    with pytest.raises(ConfigError, match="'mesh-coupled'.*mesh_share"):
+    with pytest.raises(ConfigError, match=r"'mesh-coupled'.*mesh_share"):
         ModeSpec("mesh-coupled", 1841.0, mesh_share=1.5)
     with pytest.raises(ConfigError, match="mesh_share"):
         parse_config({"modes": [{"name": "m", "freq_hz": 900.0, "mesh_share": -0.1}]})

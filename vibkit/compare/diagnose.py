@@ -244,9 +244,9 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             # at least a quarter of the misfit over the component's cells away (a term that only makes the
             # component drop below significance while leaving its cells as wrong as before explains nothing)
             # torque_dependent_stiffness is located by a resonance that moves with torque across the runs, a
-            # measured shift rather than a ridge noise could make: instead of the 2 % rule it must not raise the
-            # whole misfit (its frequency shift also moves the per-channel gains, so the whole misfit follows
-            # the level errors elsewhere more than it)
+            # measured shift rather than a ridge noise could make: instead of the 2 % rule it must lower the whole
+            # misfit by any amount (its frequency shift also moves the per-channel gains, so the whole misfit
+            # follows the level errors elsewhere more than it)
             good = [r for r in results
                     if local_misfit(comp, r.comparisons) <= 0.75 * loc0
                     and r.misfit < mis * (1 - (0.0 if r.candidate.physics == "torque_dependent_stiffness"

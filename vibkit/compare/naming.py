@@ -6,8 +6,9 @@ diagnosis fits them in that order and keeps the first that the model, refitted, 
 Order-locked excess at wheel order ``o`` must be a line in the measured order spectrum (at least
 ``LINE_SIGMAS`` cell sigmas above a ring of bins beside it, :func:`line_prominence`: at one speed a
 ridge search also reads the flank of a resonance at an order, and no order-locked term explains
-that). Then (after correcting a common order scale, see :func:`order_scale`), with the tolerance ``tol = 2 x order step + drift x o`` (drift 0.6 % when the
-speed comes from a speed channel, whose wheel radius may be off; 0 with a tacho):
+that). Then (after correcting a common order scale, see :func:`order_scale`), with the tolerance
+``tol = 2 x order step + drift x o`` (drift 0.6 % when the speed comes from a speed channel, whose
+wheel radius may be off; 0 with a tacho):
 
 1. ``h * Z`` (mesh harmonic h, Z gear teeth): ``mesh_harmonics`` when h is not modelled;
 2. ``h * Z +- k * s`` with s = 1 (gear/wheel shaft) or the ratio (pinion shaft): ``gear_eccentricity``;

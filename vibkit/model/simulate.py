@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import warnings
 from collections.abc import Callable, Mapping
-import dataclasses
 from dataclasses import dataclass, field
 from fractions import Fraction
 from types import MappingProxyType
