@@ -125,7 +125,8 @@ def _scaled(rec, factor: float):
     return rec.with_channels(chans)
 
 
-@pytest.mark.parametrize("name", ["control_cruise", "concealed_eccentricity"])
+# concealed_wheelset_flex has a speed channel only: there a radius error moves every order by 0.5 %
+@pytest.mark.parametrize("name", ["control_cruise", "concealed_eccentricity", "concealed_wheelset_flex"])
 def test_gains_x2_and_radius_error_give_no_false_finding(name) -> None:
     recs, cfg, truth = _case([name])
     base = [f.physics for f in diagnose(recs, cfg).findings]
