@@ -70,7 +70,8 @@ XFAIL = pytest.mark.xfail(strict=True, reason="the 830 Hz mode adds 4-7 dB where
                            "4-5 dB off the generator's without it; calibrated on control_cruise it is located "
                            "(test_compare_transfer.py) but not fitted: a housing mode added to the built-in model is "
                            "driven mostly by the mesh, so its rail-excited level cannot be reached without a 10-20 dB "
-                           "error on the mesh line (docs/diagnose.md section 8)")
+                           "error on the mesh line, and a mode driven by the contact force spills 2 dB into "
+                           "750-800 Hz, where the model's contact force peaks (docs/diagnose.md section 8)")
 
 WELL_BELOW = 0.75
 # strict: a case listed here must still miss the ratio (its first-finding checks above run and must pass)
@@ -101,8 +102,8 @@ def test_concealed_physics_is_the_first_finding(names) -> None:
     assert first.physics == truth["physics"], first.evidence
     _check(first.physics, dict(first.parameters), truth)
     assert res.misfit_after < res.misfit_before
-    # the term explains its own cells: a ridge's halve; the torque pair's mode (evidence across the runs,
-    # its cells shared with the model's mesh-path error) by the acceptance rule's quarter
+    # the term explains its own cells: a ridge's misfit halves; at the torque pair's mode (evidence across
+    # the runs, its cells shared with the model's mesh-path error) it falls by the acceptance rule's quarter
     limit = 0.75 if first.physics == "torque_dependent_stiffness" else 0.5
     assert first.local_misfit_after < limit * first.local_misfit_before, (first.local_misfit_before, first.local_misfit_after)
     # misfit_after well below misfit_before: at most three quarters
