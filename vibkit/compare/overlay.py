@@ -76,10 +76,7 @@ def simulate_like(config: ModelConfig, rec: Recording, *, seed: int = 0, speed: 
     names = response_channels(rec, config)
     if not config.channels.response:  # compared channels come from the roles: ask the model for them
         config = config.replace(channels=dataclasses.replace(config.channels, response=tuple(names)))
-    if speed is None:
-        speed = speed_of(rec, config)
-    torque = rec[config.channels.torque] if config.channels.torque and config.channels.torque in rec else None
-    profile = OperatingProfile.from_speed(speed, torque=torque)
+    profile = OperatingProfile.from_recording(rec, config, speed=speed if speed is not None else speed_of(rec, config))
     fs = max(rec[n].fs for n in names)
     return simulate(config, profile, fs_out=fs, template=rec, seed=seed)
 
@@ -97,15 +94,15 @@ def speed_of(rec: Recording, config: ModelConfig) -> SpeedReference:
     ref = _speed.speed_reference(rec, config)
     if ref.source != "speed":
         return ref
-    best = ref
+    best, best_frac = ref, 0.0
     for name in response_channels(rec, config):
         try:
             r = _speed.refine_speed(ref, rec[name], order=float(config.drivetrain.gear_teeth))
         except ParameterError:
             continue
-        frac = r.params.get("refined_on", {}).get("confident_fraction", 0.0) if r is not ref else 0.0
-        if frac > (best.params.get("refined_on", {}).get("confident_fraction", 0.0) if best is not ref else 0.0):
-            best = r
+        frac = r.params["refined_on"]["confident_fraction"] if r is not ref else 0.0
+        if frac > best_frac:
+            best, best_frac = r, frac
     return best
 
 

@@ -178,9 +178,13 @@ class OperatingProfile:
         return cls(t, f, tq, wheel_radius_m)
 
     @classmethod
-    def from_recording(cls, rec: Recording, config: ModelConfig) -> OperatingProfile:
-        """Profile from a recording's speed reference (tacho or speed channel) and torque channel."""
-        speed = _speed_reference(rec, config)
+    def from_recording(cls, rec: Recording, config: ModelConfig, *, speed: SpeedReference | None = None) -> OperatingProfile:
+        """Profile from a recording's speed reference (tacho or speed channel) and torque channel.
+
+        `speed`: the reference to use instead of ``vibkit.dsp.speed.speed_reference(rec, config)``.
+        """
+        if speed is None:
+            speed = _speed_reference(rec, config)
         torque = None
         if config.channels.torque and config.channels.torque in rec:
             torque = rec.channel(config.channels.torque)
