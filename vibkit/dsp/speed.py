@@ -617,16 +617,10 @@ def speed_from_vibration(ch: Channel, *, order: float, wheel_radius_m: float,
     path = _ridge(score, jump)
     rows = np.arange(P.shape[0])
     k = path
-    # parabolic refinement on log power
     km = np.clip(k, 1, ib.size - 2)
-    a, b, c = (np.log(np.maximum(P[rows, km + o], 1e-300)) for o in (-1, 0, 1))
-    den = a - 2 * b + c
-    delta = np.where(np.abs(den) > 0, 0.5 * (a - c) / np.where(den == 0, 1, den), 0.0)
-    delta = np.where((k == km) & (np.abs(delta) <= 1), delta, 0.0)
+    delta = np.where(k == km, _log_parabola_offset(P[rows, km - 1], P[rows, km], P[rows, km + 1]), 0.0)
     f_peak = f[ib[0]] + (k + delta) * df
-    M = ib.size
-    s_peak = snr[rows, k]
-    conf = np.exp(M * np.log1p(-np.minimum(np.exp2(-s_peak), 1 - 1e-16)))
+    conf = _peak_confidence(snr[rows, k], ib.size)
     tf = sg.t
     good = conf >= min_confidence
     pieces, gaps = [], []
@@ -650,6 +644,21 @@ def speed_from_vibration(ch: Channel, *, order: float, wheel_radius_m: float,
         warnings.warn(f"channel {name!r}: only {100 * frac:.0f} % of frames track order {order:g} with "
                       f"confidence >= {min_confidence:g}", stacklevel=2)
     return _assemble(pieces, R, "vibration", params, f"channel {name!r}")
+
+
+def _log_parabola_offset(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> NDArray[np.float64]:
+    """Sub-bin offset of a peak from the power at it (`b`) and its two neighbours: the vertex of the parabola
+    through the log powers, 0 where it is flat or more than one bin away."""
+    la, lb, lc = (np.log(np.maximum(x, 1e-300)) for x in (a, b, c))
+    den = la - 2 * lb + lc
+    d = np.where(np.abs(den) > 0, 0.5 * (la - lc) / np.where(den == 0, 1, den), 0.0)
+    return np.where(np.abs(d) <= 1, d, 0.0)
+
+
+def _peak_confidence(snr_peak: ArrayLike, n_bins: int) -> NDArray[np.float64]:
+    """Probability that a peak `snr_peak` times the band's median power is not the largest of `n_bins`
+    bins of noise (chi-square 2: ``P(X > s) = 2^-s`` per bin for a power over its median)."""
+    return np.exp(n_bins * np.log1p(-np.minimum(np.exp2(-snr_peak), 1 - 1e-16)))
 
 
 def refine_speed(ref: SpeedReference, ch: Channel, *, order: float, rel_band: float = 0.02, frame_s: float = 0.5,
@@ -699,14 +708,8 @@ def refine_speed(ref: SpeedReference, ch: Channel, *, order: float, rel_band: fl
         if not med > 0:
             continue
         k = int(np.argmax(P))
-        conf[j] = float(np.exp(ib.size * np.log1p(-min(2.0 ** (-P[k] / med), 1 - 1e-16))))
-        if 0 < k < ib.size - 1:
-            a_, b_, c_ = np.log(np.maximum(P[k - 1:k + 2], 1e-300))
-            den = a_ - 2 * b_ + c_
-            d = 0.5 * (a_ - c_) / den if den != 0 else 0.0
-            d = d if abs(d) <= 1 else 0.0
-        else:
-            d = 0.0
+        conf[j] = float(_peak_confidence(P[k] / med, ib.size))
+        d = float(_log_parabola_offset(P[k - 1], P[k], P[k + 1])) if 0 < k < ib.size - 1 else 0.0
         ratio[j] = (f[ib[0]] + (k + d) * df) / f_ref[j]
     good = (conf >= min_confidence) & np.isfinite(ratio)
     n_in = int(np.count_nonzero(inside))
