@@ -104,3 +104,38 @@ def test_comparison_maps_have_documented_shapes(base_config) -> None:
     assert list(c.to_frame()["channel"]) == ["GB_Z", "GB_Y", "AB_Z"]
     with pytest.raises(ParameterError, match="comparison has no channel 'XX'"):
         c.channel("XX")
+
+
+def test_recompare_is_compare_with_the_measured_maps_reused(base_config) -> None:
+    """recompare (another simulation, same recording, speed and options) gives what compare gives."""
+    from vibkit.compare.overlay import recompare
+
+    rec = toy_recording(base_config.with_excitations(polygon_orders=(12,)), fs=10_000.0)
+    first = _cmp(rec, base_config, frame_s=0.1)
+    other = base_config.with_excitations(mesh_amplitudes=(2.0,) * len(base_config.excitations.mesh_harmonics))
+    sim = toy_simulate(other, rec)
+    again = recompare(first, sim, config=other)
+    fresh = compare(rec, other, simulation=sim, speed=first.speed, frame_s=0.1)
+    assert again.misfit == pytest.approx(fresh.misfit, rel=1e-12)
+    for a, f, c0 in zip(again.channels, fresh.channels, first.channels, strict=True):
+        assert a.basis is c0.basis  # the measurement was not framed again
+        np.testing.assert_array_equal(a.model_f, f.model_f)
+        np.testing.assert_array_equal(a.excess_o, f.excess_o)
+    assert again.params == fresh.params
+
+
+def test_combination_gives_the_psd_of_the_sum(base_config) -> None:
+    """The cross-spectra of two signals give every speed bin's PSD of any combination of them."""
+    from vibkit.compare.overlay import combination, recompare
+
+    rec = toy_recording(base_config, fs=10_000.0)
+    first = _cmp(rec, base_config)
+    a = first.simulation["GB_Z"].values
+    b = np.random.default_rng(3).normal(0.0, 0.3, a.size)
+    direct = recompare(first, first.simulation.with_channels([first.simulation["GB_Z"].with_values(a - 0.7 * b)]),
+                       channels=("GB_Z",)).channels[0]
+    via = combination(first, "GB_Z", [a, b])([1.0, -0.7])
+    np.testing.assert_allclose(via.model_f, direct.model_f, rtol=1e-4, equal_nan=True)
+    np.testing.assert_allclose(via.model_o, direct.model_o, rtol=1e-4, equal_nan=True)
+    assert via.misfit == pytest.approx(direct.misfit, rel=1e-3, abs=1e-3)
+    assert via.gain == pytest.approx(direct.gain, rel=1e-4)

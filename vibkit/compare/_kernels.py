@@ -15,34 +15,59 @@ LOG10_DB = 10.0 / math.log(10.0)  # dB per neper of power
 HANN_50_CORR = 0.1667  # correlation of Hann-windowed half-overlapping frames (Welch 1967)
 
 
-def frame_psd(x: NDArray, fs: float, nperseg: int, hop: int) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
-    """One-sided PSD of every Hann-windowed frame of `x`.
+def frame_spectra(x: NDArray, fs: float, nperseg: int, hop: int) -> tuple[NDArray[np.complex64], NDArray[np.float64]]:
+    """One-sided spectrum of every Hann-windowed (mean-removed) frame of `x`, scaled so that ``|X|^2`` is its PSD.
 
-    Returns ``(psd, centre_index)``: psd shape (n_frames, nperseg // 2 + 1) in unit²/Hz (float32),
-    and each frame's centre as a (fractional) sample index. NaN samples make their frame NaN.
+    Returns ``(spectra, centre_index)``: shape (n_frames, nperseg // 2 + 1), unit/sqrt(Hz) (complex64),
+    and each frame's centre as a (fractional) sample index. NaN samples make their frame NaN. Linear in
+    `x`: the cross-spectra of several signals' frames give the PSD of any combination of them.
     """
     x = np.asarray(x, dtype=np.float32)
     n_frames = 1 + (x.size - nperseg) // hop if x.size >= nperseg else 0
     nf = nperseg // 2 + 1
     if n_frames <= 0:
-        return np.empty((0, nf), np.float32), np.empty(0)
+        return np.empty((0, nf), np.complex64), np.empty(0)
     frames = np.lib.stride_tricks.as_strided(x, shape=(n_frames, nperseg), strides=(x.strides[0] * hop, x.strides[0]),
                                              writeable=False)
     w = np.hanning(nperseg + 2)[1:-1].astype(np.float32)  # periodic-free Hann without zero end points
-    out = np.empty((n_frames, nf), np.float32)
-    scale = np.float32(2.0 / (fs * float(np.sum(w.astype(np.float64) ** 2))))
+    col = np.full(nf, 2.0 / (fs * float(np.sum(w.astype(np.float64) ** 2))))
+    col[0] *= 0.5
+    if nperseg % 2 == 0:
+        col[-1] *= 0.5
+    col = np.sqrt(col).astype(np.float32)
+    out = np.empty((n_frames, nf), np.complex64)
     step = max(1, 2_000_000 // nperseg)
     for i in range(0, n_frames, step):
         blk = frames[i:i + step]
         blk = blk - blk.mean(axis=1, keepdims=True)
-        spec = np.fft.rfft(blk * w, axis=1)
-        p = (spec.real ** 2 + spec.imag ** 2).astype(np.float32) * scale
-        p[:, 0] *= 0.5
-        if nperseg % 2 == 0:
-            p[:, -1] *= 0.5
-        out[i:i + step] = p
+        out[i:i + step] = np.fft.rfft(blk * w, axis=1) * col
     centre = np.arange(n_frames) * hop + (nperseg - 1) / 2.0
     return out, centre
+
+
+def frame_psd(x: NDArray, fs: float, nperseg: int, hop: int) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """One-sided PSD of every Hann-windowed frame of `x` (``|frame_spectra|^2``).
+
+    Returns ``(psd, centre_index)``: psd shape (n_frames, nperseg // 2 + 1) in unit²/Hz (float32),
+    and each frame's centre as a (fractional) sample index. NaN samples make their frame NaN.
+    """
+    spec, centre = frame_spectra(x, fs, nperseg, hop)
+    return (spec.real ** 2 + spec.imag ** 2).astype(np.float32), centre
+
+
+def bin_cross(spectra: list[NDArray], which: NDArray[np.int64], n_bins: int) -> NDArray[np.float64]:
+    """Per-bin mean cross-spectra ``Re(X_i conj X_j)`` of signals' frames: shape (k, k, n_bins, m).
+
+    ``c @ G @ c`` (over the first two axes) is the bin-averaged PSD of the combination ``sum c_i x_i``
+    (real `c`), as :func:`bin_average` of that combination's frame PSDs gives it.
+    """
+    k = len(spectra)
+    out = np.empty((k, k, n_bins, spectra[0].shape[1]))
+    for i in range(k):
+        for j in range(i, k):
+            g = spectra[i].real * spectra[j].real + spectra[i].imag * spectra[j].imag
+            out[i, j] = out[j, i] = bin_average(g, which, n_bins)[0]
+    return out
 
 
 def welch_dof(n_frames: NDArray | int) -> NDArray[np.float64]:

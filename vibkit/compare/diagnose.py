@@ -27,7 +27,7 @@ from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
 from .naming import candidates_for, order_scale, torque_candidates
-from .overlay import Comparison, Simulator, compare, response_channels
+from .overlay import Comparison, Simulator, compare, recompare, response_channels, simulate_like
 from .transfer import with_reference
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -191,11 +191,16 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         config = with_reference(config, refs, reference_config=reference_config, like=recs[0])
         n_sims += 2 * len(refs)
 
+    first: dict[int, Comparison] = {}
+
     def run(cfg: ModelConfig) -> tuple[tuple[Comparison, ...], float, int]:
         out = []
         for i, r in enumerate(recs):
-            c = compare(r, cfg, simulator=simulator, speed=known.get(i), alpha=alpha, **compare_options)
-            known[i] = c.speed
+            if i in first:  # the same recording, speed and options: only the model side is made again
+                sim = simulator(cfg, r) if simulator is not None else simulate_like(cfg, r, speed=first[i].speed)
+                c = recompare(first[i], sim, config=cfg)
+            else:
+                c = first[i] = compare(r, cfg, simulator=simulator, speed=known.get(i), alpha=alpha, **compare_options)
             out.append(c)
         return tuple(out), _misfit(out), len(recs)
 

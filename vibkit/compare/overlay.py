@@ -23,7 +23,7 @@ import dataclasses
 import logging
 import math
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
@@ -40,7 +40,7 @@ from . import _kernels as K
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["ChannelComparison", "Comparison", "Simulator", "compare", "response_channels", "simulate_like"]
+__all__ = ["ChannelComparison", "Comparison", "Simulator", "compare", "recompare", "response_channels", "simulate_like"]
 
 log = logging.getLogger(__name__)
 
@@ -148,6 +148,7 @@ class ChannelComparison:
     transfer_db: NDArray[np.float64]  # (n_f,) smooth measured floor over the model's floor (dB, median over bins)
     meas_floor_f: NDArray[np.float64]  # running median of the measurement (the reference of a deficit)
     meas_floor_o: NDArray[np.float64]
+    basis: _Measured | None = field(default=None, repr=False)  # the measured maps it was made from (recompare)
 
     @property
     def sigma_db(self) -> NDArray[np.float64]:
@@ -296,6 +297,16 @@ def compare(rec: Recording, config: ModelConfig, *, simulation: Recording | None
         speed = speed_of(rec, config)
     if simulation is None:
         simulation = simulator(config, rec) if simulator is not None else simulate_like(config, rec, speed=speed)
+    options = dict(frame_s=frame_s, speed_bin_kmh=speed_bin_kmh, max_speed_bins=max_speed_bins, min_frames=min_frames,
+                   max_order=max_order, revs_per_frame=revs_per_frame, alpha=alpha, f_min_hz=f_min_hz,
+                   floor_width_hz=floor_width_hz, transfer_octaves=transfer_octaves)
+    return _assemble(rec, config, simulation, speed, names, options, {})
+
+
+def _assemble(rec: Recording, config: ModelConfig, simulation: Recording, speed: SpeedReference, names: list[str],
+              options: dict[str, Any], measured: Mapping[str, _Measured]) -> Comparison:
+    """The comparison of every channel of `names`, reusing the measured maps in `measured` that match."""
+    src = rec.source_name or "recording"
     for n in names:
         if n not in simulation:
             raise ParameterError(f"simulation lacks response channel {n!r} of {src}")
@@ -305,21 +316,39 @@ def compare(rec: Recording, config: ModelConfig, *, simulation: Recording | None
     for n in names:
         # a channel whose rail path was calibrated on a reference run keeps the model's broadband as it is
         # (filling it up to this recording's own floor would absorb what differs from the reference)
-        out.append(_compare_channel(rec[n], simulation[n], speed, dt.mesh_order, frame_s=frame_s,
-                                    speed_bin_kmh=speed_bin_kmh, max_speed_bins=max_speed_bins,
-                                    min_frames=min_frames, max_order=max_order, revs_per_frame=revs_per_frame,
-                                    alpha=alpha, f_min_hz=f_min_hz, floor_width_hz=floor_width_hz,
-                                    transfer_octaves=0.0 if n in calibrated else transfer_octaves, source=src))
+        opts = {**options, "transfer_octaves": 0.0 if n in calibrated else options["transfer_octaves"]}
+        mm = measured.get(n)
+        if mm is None or mm.options != _measured_key(speed, dt.mesh_order, opts):
+            mm = _measured_maps(rec[n], speed, dt.mesh_order, source=src, **opts)
+        out.append(_compare_channel(rec[n], mm, simulation[n], speed))
     cells = sum(c.n_misfit_cells for c in out)
     misfit = float(sum(c.misfit * c.n_misfit_cells for c in out) / cells) if cells else 0.0
     torque = None
     if config.channels.torque and config.channels.torque in rec:
         torque = float(np.nanmean(rec[config.channels.torque].values))
-    params = dict(frame_s=frame_s, speed_bin_kmh=speed_bin_kmh, max_speed_bins=max_speed_bins, min_frames=min_frames,
-                  max_order=max_order, revs_per_frame=revs_per_frame, alpha=alpha, f_min_hz=f_min_hz,
-                  floor_width_hz=floor_width_hz, noise_octaves=NOISE_OCTAVES, transfer_octaves=transfer_octaves, drift_rel=DRIFT_REL if speed.source != "tacho" else 0.0,
+    params = dict(**options, noise_octaves=NOISE_OCTAVES, drift_rel=DRIFT_REL if speed.source != "tacho" else 0.0,
                   speed_source=speed.source, channels=tuple(names))
     return Comparison(tuple(out), misfit, rec, simulation, config, speed, torque, params)
+
+
+_OPTIONS = ("frame_s", "speed_bin_kmh", "max_speed_bins", "min_frames", "max_order", "revs_per_frame", "alpha",
+            "f_min_hz", "floor_width_hz", "transfer_octaves")
+
+
+def recompare(cmp: Comparison, simulation: Recording, *, config: ModelConfig | None = None,
+              channels: tuple[str, ...] | None = None) -> Comparison:
+    """`cmp` made again with another `simulation`: same recording, speed reference and options.
+
+    `config` defaults to ``cmp.config``; `channels` restricts the comparison to those response
+    channels (the simulation needs only them).
+    """
+    config = cmp.config if config is None else config
+    if channels is not None:
+        config = config.replace(channels=dataclasses.replace(config.channels, response=tuple(channels)))
+    names = response_channels(cmp.recording, config)
+    measured = {c.channel: c.basis for c in cmp.channels if c.basis is not None}
+    return _assemble(cmp.recording, config, simulation, cmp.speed, names, {k: cmp.params[k] for k in _OPTIONS},
+                     measured)
 
 
 def _time_levels(x: Channel, speed: SpeedReference, nperseg: int, edges: NDArray) -> dict[str, Any]:
@@ -351,6 +380,13 @@ def _angle_frames(x: Channel, speed: SpeedReference, *, spr: int, revs_per_frame
     The channel is resampled at constant wheel angle (vibkit.dsp.orders.angle_resample); frames never
     span a gap of the speed reference.
     """
+    spec, fws = _angle_spectra(x, speed, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders)
+    return (spec.real ** 2 + spec.imag ** 2).astype(np.float32), fws
+
+
+def _angle_spectra(x: Channel, speed: SpeedReference, *, spr: int, revs_per_frame: int,
+                   n_orders: int) -> tuple[NDArray[np.complex64], NDArray[np.float64]]:
+    """The frames of :func:`_angle_frames` as spectra (``|X|^2`` their order PSD)."""
     from ..dsp.orders import angle_resample
 
     sig = angle_resample(x, speed, samples_per_rev=spr, shaft_order=1.0)
@@ -362,21 +398,70 @@ def _angle_frames(x: Channel, speed: SpeedReference, *, spr: int, revs_per_frame
         f = sig.shaft_hz[sel]
         if v.size < n:
             continue
-        p, _ = K.frame_psd(v, float(spr), n, n // 2)  # "fs" = samples per revolution: PSD per order
+        p, _ = K.frame_spectra(v, float(spr), n, n // 2)  # "fs" = samples per revolution: PSD per order
         rows.append(p[:, :n_orders])
         idx = (np.arange(p.shape[0]) * (n // 2))[:, None] + np.arange(0, n, max(1, n // 64))[None, :]
         fws.append(f[idx].mean(axis=1))
     if not rows:
-        return np.empty((0, n_orders), np.float32), np.empty(0)
+        return np.empty((0, n_orders), np.complex64), np.empty(0)
     return np.concatenate(rows), np.concatenate(fws)
 
 
-def _compare_channel(meas: Channel, sim: Channel, speed: SpeedReference, mesh_order: int, *, frame_s: float,
-                     speed_bin_kmh: float, max_speed_bins: int, min_frames: int, max_order: float | None,
-                     revs_per_frame: int, alpha: float, f_min_hz: float, floor_width_hz: float,
-                     transfer_octaves: float, source: str) -> ChannelComparison:
-    if abs(sim.fs - meas.fs) > 1e-6 * meas.fs:
-        sim = _resample_like(sim, meas)
+@dataclass(frozen=True, slots=True, eq=False)
+class _Measured:
+    """What a channel comparison needs of the measurement alone (reused by :func:`recompare`)."""
+
+    options: tuple  # (speed id, mesh order, the compare options) it was made with
+    nperseg: int
+    spr: int
+    revs_per_frame: int
+    n_orders: int
+    drift: float
+    edges: NDArray[np.float64]
+    freqs: NDArray[np.float64]
+    orders: NDArray[np.float64]
+    which_a: NDArray[np.int64]
+    n_angle_frames: int
+    fmask: NDArray[np.bool_]
+    valid_bin: NDArray[np.bool_]
+    valid_o: NDArray[np.bool_]
+    bad_o: NDArray[np.bool_]  # (n_bins, n_orders) order cells outside the compared frequency range
+    counts: NDArray[np.int64]
+    counts_o: NDArray[np.int64]
+    dof: NDArray[np.float64]
+    dof_o: NDArray[np.float64]
+    vb: NDArray[np.float64]
+    fw: NDArray[np.float64]
+    fw_o: NDArray[np.float64]
+    pf: NDArray[np.float64]
+    po: NDArray[np.float64]
+    half: int
+    half_o: int
+    sig: NDArray[np.float64]
+    sig_o: NDArray[np.float64]
+    z_f: float
+    z_o: float
+    floor_f: NDArray[np.float64]
+    floor_o: NDArray[np.float64]
+    noise_f: NDArray[np.float64]
+    noise_o: NDArray[np.float64]
+    smooth_f: NDArray[np.float64]
+    smooth_o: NDArray[np.float64]
+    whole: NDArray[np.float64]
+
+
+def _measured_key(speed: SpeedReference, mesh_order: int, options: Mapping[str, Any]) -> tuple:
+    return (id(speed), mesh_order, *sorted(options.items()))
+
+
+def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, *, frame_s: float,
+                   speed_bin_kmh: float, max_speed_bins: int, min_frames: int, max_order: float | None,
+                   revs_per_frame: int, alpha: float, f_min_hz: float, floor_width_hz: float,
+                   transfer_octaves: float, source: str) -> _Measured:
+    options = _measured_key(speed, mesh_order, dict(
+        frame_s=frame_s, speed_bin_kmh=speed_bin_kmh, max_speed_bins=max_speed_bins, min_frames=min_frames,
+        max_order=max_order, revs_per_frame=revs_per_frame, alpha=alpha, f_min_hz=f_min_hz,
+        floor_width_hz=floor_width_hz, transfer_octaves=transfer_octaves))
     nperseg = _frame_len(meas.fs, frame_s)
     f_max = 0.45 * meas.fs
     drift = DRIFT_REL if speed.source != "tacho" else 0.0  # a radius error moves no tacho-referenced order
@@ -387,7 +472,6 @@ def _compare_channel(meas: Channel, sim: Channel, speed: SpeedReference, mesh_or
     spr = int(2 ** math.ceil(math.log2(max(64.0, 2.5 * o_max))))
     n_orders = int(o_max * revs_per_frame) + 1
     pa_m, fw_a = _angle_frames(meas, speed, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders)
-    pa_s, _ = _angle_frames(sim, speed, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders)
     orders = np.arange(n_orders) / revs_per_frame
     v_a = fw_a * 2 * np.pi * speed.wheel_radius_m * 3.6
     fr_v = _frame_speeds(meas, speed, nperseg)
@@ -403,13 +487,11 @@ def _compare_channel(meas: Channel, sim: Channel, speed: SpeedReference, mesh_or
         edges = K.speed_bins(fr_v[ok_v], width_kmh=speed_bin_kmh, min_frames=min_frames, max_bins=max_speed_bins)
     nb = len(edges) - 1
     m = _time_levels(meas, speed, nperseg, edges)
-    s = _time_levels(sim, speed, nperseg, edges)
     which_a = _bin_of(v_a, edges)
     if v_a.size:
         po_m, counts_o = K.bin_average(pa_m, which_a, nb)
-        po_s, _ = K.bin_average(pa_s[: pa_m.shape[0]], which_a, nb)
     else:
-        po_m, po_s, counts_o = np.full((nb, n_orders), np.nan), np.full((nb, n_orders), np.nan), np.zeros(nb, np.int64)
+        po_m, counts_o = np.full((nb, n_orders), np.nan), np.zeros(nb, np.int64)
     freqs = m["freqs"]
     df = freqs[1] - freqs[0]
     counts = m["counts"]
@@ -421,34 +503,106 @@ def _compare_channel(meas: Channel, sim: Channel, speed: SpeedReference, mesh_or
     dof = K.welch_dof(counts)
     dof_o = K.welch_dof(counts_o)
     fmask = (freqs >= f_min_hz) & (freqs <= f_max)
-    pf_m, pf_s = m["pf"].copy(), s["pf"].copy()
-    for arr in (pf_m, pf_s):
-        arr[:, ~fmask] = np.nan
-        arr[~valid_bin] = np.nan
+    pf_m = m["pf"].copy()
+    pf_m[:, ~fmask] = np.nan
+    pf_m[~valid_bin] = np.nan
     fw_o = np.array([np.mean(fw_a[which_a == b]) if np.any(which_a == b) else np.nan for b in range(nb)])
+    bad_o = np.ones((nb, n_orders), bool)
     for b in range(nb):
-        if not valid_o[b]:
-            po_m[b] = np.nan
-            po_s[b] = np.nan
-            continue
-        bad = (orders * fw_o[b] < f_min_hz) | (orders * np.max(fw_a[which_a == b]) > f_max) | (orders < 0.5)
-        po_m[b, bad] = np.nan
-        po_s[b, bad] = np.nan
+        if valid_o[b]:
+            bad_o[b] = (orders * fw_o[b] < f_min_hz) | (orders * np.max(fw_a[which_a == b]) > f_max) | (orders < 0.5)
+    po_m[bad_o] = np.nan
     half = max(3, round(floor_width_hz / df / 2))
     fw_typ = float(np.nanmedian(fw_o)) if np.isfinite(fw_o).any() else 30.0
     half_o = max(3, round(floor_width_hz / max(fw_typ, 1.0) * revs_per_frame / 2))
-    sig = K.db_sigma(np.maximum(dof, 1.0))[:, None] * math.sqrt(2.0)
-    sig_o = K.db_sigma(np.maximum(dof_o, 1.0))[:, None] * math.sqrt(2.0)
-    z_f = K.bonferroni_z(int(np.isfinite(pf_m).sum()), alpha)
-    z_o = K.bonferroni_z(int(np.isfinite(po_m).sum()), alpha)
-    # floors: running medians (robust to lines) of measurement and model; the measured noise floor
-    # (20th percentile over +-1/3 octave, which a resonance or a hump narrower than that cannot lift)
+    # the measured floor (running median, robust to lines) and noise floor (its 20th percentile over +-1/3
+    # octave, which a resonance or a hump narrower than that cannot lift)
     mfl_f = K.running_floor(pf_m, half, dof)
-    sfl_f = K.running_floor(pf_s, half, dof)
     mfl_o = K.running_floor(po_m, half_o, np.maximum(dof_o, 1.0))
-    sfl_o = K.running_floor(po_s, half_o, np.maximum(dof_o, 1.0))
-    noise_f = K.relative_percentile_filter(mfl_f, freqs, NOISE_OCTAVES, df, 20.0)
-    noise_o = K.relative_percentile_filter(mfl_o, orders, NOISE_OCTAVES, 1.0 / revs_per_frame, 20.0)
+    with warnings.catch_warnings():  # columns outside [f_min_hz, 0.45 fs] are NaN in every bin
+        warnings.simplefilter("ignore", RuntimeWarning)
+        whole = np.nanmean(pf_m, axis=0)
+    return _Measured(
+        options=options, nperseg=nperseg, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders, drift=drift, edges=edges, freqs=freqs,
+        orders=orders, which_a=which_a, n_angle_frames=pa_m.shape[0], fmask=fmask, valid_bin=valid_bin,
+        valid_o=valid_o, bad_o=bad_o, counts=counts, counts_o=counts_o, dof=dof, dof_o=dof_o, vb=vb, fw=fw, fw_o=fw_o,
+        pf=pf_m, po=po_m, half=half, half_o=half_o,
+        sig=K.db_sigma(np.maximum(dof, 1.0))[:, None] * math.sqrt(2.0),
+        sig_o=K.db_sigma(np.maximum(dof_o, 1.0))[:, None] * math.sqrt(2.0),
+        z_f=K.bonferroni_z(int(np.isfinite(pf_m).sum()), alpha), z_o=K.bonferroni_z(int(np.isfinite(po_m).sum()), alpha),
+        floor_f=mfl_f, floor_o=mfl_o,
+        noise_f=K.relative_percentile_filter(mfl_f, freqs, NOISE_OCTAVES, df, 20.0),
+        noise_o=K.relative_percentile_filter(mfl_o, orders, NOISE_OCTAVES, 1.0 / revs_per_frame, 20.0),
+        smooth_f=_smooth_floor(mfl_f, freqs, transfer_octaves, df),
+        smooth_o=_smooth_floor(mfl_o, orders, transfer_octaves, 1.0 / revs_per_frame), whole=whole)
+
+
+def _compare_channel(meas: Channel, mm: _Measured, sim: Channel, speed: SpeedReference) -> ChannelComparison:
+    """The model side of one channel's comparison, against the measured maps `mm`."""
+    if abs(sim.fs - meas.fs) > 1e-6 * meas.fs:
+        sim = _resample_like(sim, meas)
+    nb = len(mm.edges) - 1
+    pa_s, _ = _angle_frames(sim, speed, spr=mm.spr, revs_per_frame=mm.revs_per_frame, n_orders=mm.n_orders)
+    pf_raw = _time_levels(sim, speed, mm.nperseg, mm.edges)["pf"]
+    if mm.n_angle_frames:
+        po_s, _ = K.bin_average(pa_s[: mm.n_angle_frames], mm.which_a, nb)
+    else:
+        po_s = np.full((nb, mm.n_orders), np.nan)
+    return _compare_maps(meas, mm, pf_raw, po_s)
+
+
+def combination(cmp: Comparison, channel: str, signals: Sequence[NDArray], *,
+                full: bool = True) -> Callable[[Sequence[float]], ChannelComparison]:
+    """`channel`'s comparison for any linear combination of `signals`, without framing them again.
+
+    `signals` are model outputs sampled like ``cmp.simulation[channel]``; the returned function maps
+    real coefficients ``c`` to the :class:`ChannelComparison` of ``sum c_i signals[i]`` against the
+    same measurement, speed and options (frame spectra are linear in the signal, so every speed bin's
+    PSD is ``c @ G @ c`` with ``G`` the bin-averaged cross-spectra, computed once). ``full=False``: only
+    what the misfit needs (no excess/deficit masks, level spread or transfer curve), for a fit.
+    """
+    c = cmp.channel(channel)
+    mm = c.basis
+    if mm is None:
+        raise ParameterError(f"the comparison of channel {channel!r} holds no measured maps to reuse")
+    meas, like = cmp.recording[channel], cmp.simulation[channel]
+    nb = len(mm.edges) - 1
+    xs_t, xs_a = [], []
+    for v in signals:
+        ch = like.with_values(v)
+        if abs(ch.fs - meas.fs) > 1e-6 * meas.fs:
+            ch = _resample_like(ch, meas)
+        xs_t.append(K.frame_spectra(ch.values, ch.fs, mm.nperseg, mm.nperseg // 2)[0])
+        xs_a.append(_angle_spectra(ch, cmp.speed, spr=mm.spr, revs_per_frame=mm.revs_per_frame,
+                                   n_orders=mm.n_orders)[0][: mm.n_angle_frames])
+    which_t = _bin_of(_frame_speeds(meas, cmp.speed, mm.nperseg)[: xs_t[0].shape[0]], mm.edges)
+    g_t = K.bin_cross(xs_t, which_t, nb)
+    g_a = K.bin_cross(xs_a, mm.which_a, nb) if mm.n_angle_frames else None
+
+    def compare_combination(coef: Sequence[float]) -> ChannelComparison:
+        a = np.asarray(coef, float)
+        pf = np.einsum("i,ijbm,j->bm", a, g_t, a)
+        po = np.einsum("i,ijbm,j->bm", a, g_a, a) if g_a is not None else np.full((nb, mm.n_orders), np.nan)
+        return _compare_maps(meas, mm, pf, po, full=full)
+
+    return compare_combination
+
+
+def _compare_maps(meas: Channel, mm: _Measured, pf_raw: NDArray, po_s: NDArray, *, full: bool = True) -> ChannelComparison:
+    """One channel's comparison from the model's bin-averaged maps (time `pf_raw`, order `po_s`).
+
+    ``full=False`` leaves out what the misfit does not need: the excess/deficit masks (all False), the
+    level spread (0) and the transfer curve (NaN).
+    """
+    pf_m, po_m, mfl_f, mfl_o, sig, sig_o, z_f, z_o = mm.pf, mm.po, mm.floor_f, mm.floor_o, mm.sig, mm.sig_o, mm.z_f, mm.z_o
+    po_s = po_s.copy()
+    pf_s = pf_raw.copy()
+    pf_s[:, ~mm.fmask] = np.nan
+    pf_s[~mm.valid_bin] = np.nan
+    po_s[mm.bad_o] = np.nan
+    # the model's floors (running medians, robust to lines)
+    sfl_f = K.running_floor(pf_s, mm.half, mm.dof)
+    sfl_o = K.running_floor(po_s, mm.half_o, np.maximum(mm.dof_o, 1.0))
     # one broadband gain for the model's lines and resonances: the median dB difference over the cells where
     # both signals stand above their own floors
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -464,43 +618,48 @@ def _compare_channel(meas: Channel, sim: Channel, speed: SpeedReference, mesh_or
     # resonance or hump narrower than that stays an excess); lines keep the gain; where the model's floor
     # stands above the measured floor the model is scaled down to it (see _correct)
     g = 10 ** (gain_db / 10)
-    smooth_f = _smooth_floor(mfl_f, freqs, transfer_octaves, df)
-    smooth_o = _smooth_floor(mfl_o, orders, transfer_octaves, 1.0 / revs_per_frame)
-    pf_s, sfl_f = _correct(pf_s, sfl_f, smooth_f, mfl_f, g)
-    po_s, sfl_o = _correct(po_s, sfl_o, smooth_o, mfl_o, g)
-    with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        curve_db = np.nanmedian(10 * np.log10(smooth_f) - 10 * np.log10(g * K.running_floor(s["pf"], half, dof)), axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lm, ls = 10 * np.log10(pf_m), 10 * np.log10(pf_s)
-        both = (lm - 10 * np.log10(mfl_f) > z_f * sig) & (ls - 10 * np.log10(sfl_f) > z_f * sig)
+    pf_s, sfl_f = _correct(pf_s, sfl_f, mm.smooth_f, mfl_f, g)
+    po_s, sfl_o = _correct(po_s, sfl_o, mm.smooth_o, mfl_o, g)
+    ref_f = np.fmax(sfl_f, mm.noise_f)  # what the measurement is compared with where the model has no line
+    ref_o = np.fmax(sfl_o, mm.noise_o)
+    mis_f, n_f = _misfit(pf_m, pf_s, ref_f, mfl_f, sig, z_f)
+    mis_o, n_o = _misfit(po_m, po_s, ref_o, mfl_o, sig_o, z_o)
+    parts = [p for p in ((mis_f, n_f), (mis_o, n_o)) if p[1] > 0]
+    misfit = float(np.mean([p[0] for p in parts])) if parts else 0.0
+    if full:
+        with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            curve_db = np.nanmedian(10 * np.log10(mm.smooth_f) - 10 * np.log10(g * K.running_floor(pf_raw, mm.half, mm.dof)),
+                                    axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lm, ls = 10 * np.log10(pf_m), 10 * np.log10(pf_s)
+            both = (lm - 10 * np.log10(mfl_f) > z_f * sig) & (ls - 10 * np.log10(sfl_f) > z_f * sig)
+        ex_f, de_f = _significance(pf_m, pf_s, ref_f, mfl_f, mm.freqs, float(mm.freqs[1] - mm.freqs[0]), sig, z_f, mm.drift)
+        ex_o, de_o = _significance(po_m, po_s, ref_o, mfl_o, mm.orders, 1.0 / mm.revs_per_frame, sig_o, z_o, mm.drift)
+    else:
+        curve_db = np.full(mm.freqs.size, np.nan)
+        both = np.zeros(pf_m.shape, bool)
+        ex_f = de_f = np.zeros(pf_m.shape, bool)
+        ex_o = de_o = np.zeros(po_m.shape, bool)
     n_both = int(both.sum())
     if n_both >= 10:
-        dd = (lm - ls)[both]
+        dd = (lm - ls)[both]  # lm, ls exist: both has cells only when full
         mad = 1.4826 * float(np.median(np.abs(dd - np.median(dd))))
         stat = float(np.median(np.broadcast_to(sig, lm.shape)[both]))
         spread = math.sqrt(max(mad**2 - stat**2, 0.0))  # beyond the estimators' own scatter
     else:
         spread = 0.0
-    ref_f = np.fmax(sfl_f, noise_f)  # what the measurement is compared with where the model has no line
-    ref_o = np.fmax(sfl_o, noise_o)
-    ex_f, de_f = _significance(pf_m, pf_s, ref_f, mfl_f, freqs, df, sig, z_f, drift)
-    ex_o, de_o = _significance(po_m, po_s, ref_o, mfl_o, orders, 1.0 / revs_per_frame, sig_o, z_o, drift)
-    mis_f, n_f = _misfit(pf_m, pf_s, ref_f, mfl_f, sig, z_f)
-    mis_o, n_o = _misfit(po_m, po_s, ref_o, mfl_o, sig_o, z_o)
-    parts = [p for p in ((mis_f, n_f), (mis_o, n_o)) if p[1] > 0]
-    misfit = float(np.mean([p[0] for p in parts])) if parts else 0.0
     with warnings.catch_warnings():  # columns outside [f_min_hz, 0.45 fs] are NaN in every bin
         warnings.simplefilter("ignore", RuntimeWarning)
-        whole_m, whole_s = np.nanmean(pf_m, axis=0), np.nanmean(pf_s, axis=0)
+        whole_s = np.nanmean(pf_s, axis=0)
     return ChannelComparison(
-        channel=meas.name, unit=meas.unit, gain=float(10 ** (gain_db / 20)), speed_edges_kmh=edges,
-        speed_kmh=vb, wheel_hz=fw, n_frames=counts, dof=dof, frequency_hz=freqs, orders=orders,
+        channel=meas.name, unit=meas.unit, gain=float(10 ** (gain_db / 20)), speed_edges_kmh=mm.edges,
+        speed_kmh=mm.vb, wheel_hz=mm.fw, n_frames=mm.counts, dof=mm.dof, frequency_hz=mm.freqs, orders=mm.orders,
         measured_f=pf_m, model_f=pf_s, floor_f=ref_f, measured_o=po_m, model_o=po_s, floor_o=ref_o,
         excess_f=ex_f, deficit_f=de_f, excess_o=ex_o, deficit_o=de_o, z_crit=max(z_f, z_o), level_spread_db=spread,
-        misfit=misfit, n_misfit_cells=n_f + n_o, measured_psd=whole_m, model_psd=whole_s,
-        n_frames_o=counts_o, dof_o=dof_o, wheel_hz_o=fw_o, drift_rel=drift, meas_floor_f=mfl_f, meas_floor_o=mfl_o,
-        transfer_db=curve_db)
+        misfit=misfit, n_misfit_cells=n_f + n_o, measured_psd=mm.whole, model_psd=whole_s,
+        n_frames_o=mm.counts_o, dof_o=mm.dof_o, wheel_hz_o=mm.fw_o, drift_rel=mm.drift, meas_floor_f=mfl_f, meas_floor_o=mfl_o,
+        transfer_db=curve_db, basis=mm)
 
 
 def _correct(p: NDArray, floor: NDArray, smooth: NDArray, mfloor: NDArray, g: float) -> tuple[NDArray, NDArray]:
