@@ -92,3 +92,40 @@ def test_a_line_the_test_article_lacks_is_brought_down_to_the_floor(case) -> Non
     assert amp < 0.1 * 0.01  # at least 20 dB down from the toy's default 0.01 mm
     assert cal.misfit < 0.2 * mis0
     assert not any(c["parameter"].startswith("excitations.mesh") for c in cal.changes)
+
+
+@pytest.mark.slow
+def test_built_in_model_participations_with_their_sign_are_refitted() -> None:
+    """The built-in model as its own test article: its housing modes seen at GB_Z with another sign and
+    level than the config's defaults (housing-1 x2.5, housing-2 -1). The modes share the housing's rigid-body
+    drive, so the sign sets how they interfere between 405 and 578 Hz; the fit must find both, and the
+    misfit must fall to a small part of what it was."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from vibkit.config import load_config
+    from vibkit.model import OperatingProfile, simulate
+
+    base = load_config(Path(__file__).resolve().parents[2] / "vibkit" / "data" / "seed_gearbox.toml")
+    base = base.replace(channels=dataclasses.replace(base.channels, tacho=None))
+    h1, h2 = base.modes
+    truth = base.replace(modes=(dataclasses.replace(h1, participation={"GB_Z": 2.5}),
+                                dataclasses.replace(h2, participation={"GB_Z": -1.0})))
+    prof = OperatingProfile.synthetic(duration_s=6.0, v_max_kmh=250.0, kind="run-up", v_start_kmh=150.0)
+    rec = simulate(truth, prof, fs_out=5120.0)
+    rng = np.random.default_rng(1)
+    rec = rec.with_channels([ch.with_values(ch.values + rng.normal(0, 0.02, ch.n_samples)) if ch.role == "acceleration"
+                             else ch for ch in rec])
+    sp = compare(rec, base).speed
+
+    def run(cfg):
+        c = compare(rec, cfg, speed=sp)
+        return (c,), c.misfit, 1
+
+    before, mis0, _ = run(base)
+    cal = calibrate(base, before, run)
+    got = {m.name: m.participation for m in cal.config.modes}
+    assert got["housing-2"]["GB_Z"] < 0  # the sign
+    assert got["housing-1"]["GB_Z"] / got["housing-2"]["GB_Z"] == pytest.approx(-2.5, rel=0.25)
+    assert cal.misfit < 0.25 * mis0, (mis0, cal.misfit)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -74,7 +75,10 @@ def test_diagnose_json_reports_the_level_refit_and_it_can_be_switched_off(polygo
     cal = js["calibration"]
     assert cal is not None and cal["misfit"] >= js["misfit_after"] - 1e-12
     for c in cal["changes"]:
-        assert set(c) == {"parameter", "before", "after", "ratio_db"} and c["before"] > 0 and c["after"] > 0
+        assert set(c) == {"parameter", "before", "after", "ratio_db", "sign_changed"} and c["before"] != 0
+        assert c["sign_changed"] == (c["before"] * c["after"] < 0)
+        if c["after"] != 0:
+            assert c["ratio_db"] == pytest.approx(20 * math.log10(abs(c["after"] / c["before"])), abs=0.05)
     assert main(["diagnose", str(rec), "--config", str(cfg), "--json", "--no-refit-levels"]) == 0
     off = json.loads(capsys.readouterr().out)
     assert off["calibration"] is None

@@ -3,7 +3,7 @@
 Each concealed recording must give its physics as the first finding with the key parameter within
 tolerance (polygon order exact, mode frequency within 2 %, harmonic exact, shaft right); the controls
 give no finding; all gains x2 and a 0.5 % wheel-radius error give no false finding; misfit_after is
-well below misfit_before (at most 3/4; NOT_WELL_BELOW lists, strictly, the case that still misses it).
+well below misfit_before (at most 3/4).
 
 Cases marked xfail(strict=True) fail today because the built-in model and the generator disagree by
 10-30 dB in the terms both have (transfer paths, mesh sidebands, low-frequency modes), which masks
@@ -73,13 +73,7 @@ XFAIL = pytest.mark.xfail(strict=True, reason="the 830 Hz mode adds 4-7 dB where
                            "error on the mesh line, and a mode driven by the contact force spills 2 dB into "
                            "750-800 Hz, where the model's contact force peaks (docs/diagnose.md section 8)")
 
-WELL_BELOW = 0.75
-# strict: a case listed here must still miss the ratio (its first-finding checks above run and must pass)
-NOT_WELL_BELOW = {
-    "concealed_torque_ripple": "the ripple's own cells fall 162 -> 17 dB^2, but the whole misfit (48 -> 46) is the "
-    "model-generator disagreement in the rail-driven housing response that the control cruise shows with "
-    "nothing missing (46.7), and the level refit cannot lower it (docs/diagnose.md sections 7-8)",
-}
+WELL_BELOW = 0.75  # misfit_after at most three quarters of misfit_before
 
 CASES = [
     pytest.param(["concealed_polygon"], id="polygon"),
@@ -107,11 +101,7 @@ def test_concealed_physics_is_the_first_finding(names) -> None:
     limit = 0.75 if first.physics == "torque_dependent_stiffness" else 0.5
     assert first.local_misfit_after < limit * first.local_misfit_before, (first.local_misfit_before, first.local_misfit_after)
     # misfit_after well below misfit_before: at most three quarters
-    ratio = res.misfit_after / res.misfit_before
-    if names[0] in NOT_WELL_BELOW:
-        assert ratio >= WELL_BELOW, f"misfit {res.misfit_before:.1f} -> {res.misfit_after:.1f}: remove the exception"
-        pytest.xfail(NOT_WELL_BELOW[names[0]])
-    assert ratio < WELL_BELOW, (res.misfit_before, res.misfit_after)
+    assert res.misfit_after < WELL_BELOW * res.misfit_before, (res.misfit_before, res.misfit_after)
 
 
 @pytest.mark.parametrize("name", ["control_cruise", "control_runup"])

@@ -100,5 +100,6 @@ def run(args: argparse.Namespace) -> int:
         cal = res.calibration
         if cal is not None and cal.changes:
             print(f"levels refitted ({len(cal.changes)}): misfit {res.misfit_findings:.2f} -> {cal.misfit:.2f} dB^2; "
-                  + ", ".join(f"{c['parameter']} {c['ratio_db']:+.1f} dB" for c in cal.changes if c["ratio_db"] is not None))
+                  + ", ".join(f"{c['parameter']} " + (f"{c['ratio_db']:+.1f} dB" if c["ratio_db"] is not None else "-> 0")
+                              + (" (sign changed)" if c.get("sign_changed") else "") for c in cal.changes))
     return 0

@@ -5,29 +5,41 @@ A model written from drawings and seed values gets the *level* of what it contai
 sensor), and those level mismatches dominate the misfit. :func:`vibkit.compare.diagnose` first judges
 the missing physics on the model as given (so that a level fit cannot absorb an effect), then refits
 the levels of every term, known and added, with this step. It never adds a term, moves a frequency
-or changes a damping.
+or changes a damping. Each iteration has two steps, each simulated and compared:
 
-Each parameter acts linearly on its own part of the response, so one comparison gives its
-least-squares update in the power domain, ``a <- a sqrt(r)``, with ``r`` the median over the term's
-cells of measured / model power (robust to other content sharing a few of the cells):
+- **lines** the config lists (``mesh_harmonics``, ``pinion_orders``, ``polygon_orders``,
+  ``torque_ripple_harmonics``): ``a <- a sqrt(r)``, with ``r`` the median measured / model power over
+  the line's order column (+-1 order bin) in every channel and speed bin where the measurement stands
+  above its floor or the model's line above the measured floor (there the floor bounds the line: a
+  line the test article lacks is brought down to it). Each line acts linearly on its own cells, so
+  the median is its least-squares update in the power domain, robust to other content in a few cells.
+- **mode participations** ([[modes]], per channel): fitted on the channel's misfit itself. A
+  participation scales only the mode's share of the channel's output, not the dynamics, so one
+  simulation per mode (its participations at the compared channels set to 0) gives that share
+  exactly, and the maps of any participations follow from the bin-averaged cross-spectra of the
+  current output and the shares (:func:`vibkit.compare.overlay.combination`) without simulating or
+  framing again. The per-channel gain and floors are re-estimated at every trial as
+  :func:`vibkit.compare.compare` does, so the tie of the gain and the participations is resolved by
+  the misfit. The objective is the channel's misfit plus the mean squared dB difference of the
+  measured and the model's line-free broadband (so that a fit cannot dig an anti-resonance where the
+  misfit's floor-referenced cells do not look). The modes share the housing's drive, so a mode's sign
+  at a sensor decides how it interferes with its neighbours; the default participations only guess it:
+  the magnitudes (Powell, in dB, within +-`MAX_PARTICIPATION_DB` of the starting config's) are fitted
+  with the present signs and with the two best other sign patterns, and another pattern wins only
+  when it lowers the channel's objective by `MIN_SIGN_GAIN` more.
 
-- a line the config lists (``mesh_harmonics``, ``pinion_orders``, ``polygon_orders``,
-  ``torque_ripple_harmonics``): the cells of its order column (+-1 order bin) in every channel and
-  speed bin where the measurement stands above its floor or the model's line above the measured
-  floor (there the floor bounds the line: a line the test article lacks is brought down to it);
-- a known mode ([[modes]]) at one channel: its participation at that channel from the cells within
-  its half-power band (at least 3 frequency cells, at most +-5 %), in every speed bin.
-
-The update is simulated, compared and iterated (`iterations`); the calibrated config is kept only
-when it lowers the misfit, and each change is reported with its value before and after.
+The calibrated config is kept only when it lowers the misfit, and each change is reported with its
+value before and after. The participations it gives are effective values of the built-in model (they
+absorb what its transfer paths get wrong), not mode shapes: read them as such.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,6 +52,10 @@ __all__ = ["Calibration", "calibrate"]
 
 MIN_CHANGE_DB = 1.0  # a level within 1 dB of the measurement is left alone
 MAX_RATIO = 1e3  # at most 30 dB per iteration
+MIN_SIGN_GAIN = 0.1  # a participation changes sign only when that lowers its channel's objective by 10 % more
+MAX_PARTICIPATION_DB = 20.0  # a participation's magnitude stays within +-20 dB of the starting config's
+
+Run = Callable[[ModelConfig], tuple[tuple[Comparison, ...], float, int]]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -49,7 +65,7 @@ class Calibration:
     config: ModelConfig
     comparisons: tuple[Comparison, ...]
     misfit: float
-    changes: tuple[dict[str, Any], ...]  # {"parameter", "before", "after", "ratio_db"}
+    changes: tuple[dict[str, Any], ...]  # {"parameter", "before", "after", "ratio_db" (of magnitudes), "sign_changed"}
     n_simulations: int
 
     def to_json(self) -> dict[str, Any]:
@@ -57,7 +73,7 @@ class Calibration:
 
 
 def calibrate(config: ModelConfig, before: Sequence[Comparison],
-              run: Callable[[ModelConfig], tuple[tuple[Comparison, ...], float, int]], *,
+              run: Run, *,
               iterations: int = 2, misfit: float | None = None) -> Calibration:
     """Fit the amplitude-like parameters of the terms `config` already has (see the module docstring).
 
@@ -70,25 +86,33 @@ def calibrate(config: ModelConfig, before: Sequence[Comparison],
     best = Calibration(config, tuple(before), mis0, (), 0)
     cfg, cur, n_sims = config, tuple(before), 0
     changes: dict[str, dict[str, Any]] = {}
+    origin = _participations(config, [c.channel for c in before[0].channels] if before else [])
     for _ in range(iterations):
-        new_cfg, step = _update(cfg, cur)
-        if not step:
+        moved = False
+        for update in (_update_lines, _fit_participations):
+            new_cfg, step, n = update(cfg, cur, run, origin)
+            n_sims += n
+            if not step:
+                continue
+            moved = True
+            cmps, mis, n = run(new_cfg)
+            n_sims += n
+            for c in step:
+                first = changes.get(c["parameter"], c)
+                changes[c["parameter"]] = {**c, "before": first["before"]}
+            cfg, cur = new_cfg, cmps
+            if mis < best.misfit:
+                best = Calibration(cfg, cmps, mis, tuple(changes.values()), n_sims)
+        if not moved:
             break
-        cmps, mis, n = run(new_cfg)
-        n_sims += n
-        for c in step:
-            first = changes.get(c["parameter"], c)
-            changes[c["parameter"]] = {**c, "before": first["before"]}
-        cfg, cur = new_cfg, cmps
-        if mis < best.misfit:
-            best = Calibration(cfg, cmps, mis, tuple(changes.values()), n_sims)
     if best.config is config:
         return Calibration(config, tuple(before), mis0, (), n_sims)
     out = []
     for c in best.changes:
         b, a = c["before"], c["after"]
         out.append({"parameter": c["parameter"], "before": b, "after": a,
-                    "ratio_db": round(20 * math.log10(a / b), 1) if b > 0 and a > 0 else None})
+                    "ratio_db": round(20 * math.log10(abs(a / b)), 1) if a != 0 and b != 0 else None,
+                    "sign_changed": bool(a * b < 0)})
     return dataclasses.replace(best, changes=tuple(out), n_simulations=n_sims)
 
 
@@ -122,24 +146,59 @@ def _line_ratio(comparisons: Sequence[Comparison], order: float) -> float | None
     return float(np.median(np.concatenate(vals)))
 
 
-def _mode_ratio(comparisons: Sequence[Comparison], channel: str, f_n: float, zeta: float) -> float | None:
-    """Median measured/model power over the mode's half-power band at `channel` (every speed bin)."""
-    vals: list[np.ndarray] = []
-    for cmp in comparisons:
-        for c in cmp.channels:
-            if c.channel != channel:
-                continue
-            f = c.frequency_hz
-            df = float(f[1] - f[0])
-            hw = min(max(zeta * f_n, 3 * df), 0.05 * f_n)
-            sel = np.abs(f - f_n) <= hw
-            pm, ps = c.measured_f[:, sel], c.model_f[:, sel]
-            ok = np.isfinite(pm) & np.isfinite(ps) & (ps > 0)
-            if ok.sum() >= 3:
-                vals.append((pm[ok] / ps[ok]).ravel())
-    if not vals:
-        return None
-    return float(np.median(np.concatenate(vals)))
+def _signs_and_magnitudes(misfit: Callable[[np.ndarray], float],
+                          bounds: list[tuple[float, float]]) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """Signs and log-magnitudes of factors on a channel's participations minimising `misfit(factors)`.
+
+    The sign of each mode at the sensor is a mode shape's sign, which a default participation only
+    guesses, and a sign and a level trade off: the magnitudes (log factors within `bounds`) are fitted
+    (Powell) with the present signs, and from the present magnitudes with the two best other sign
+    patterns (every combination for up to 5 modes, else one flip at a time, scored at the present and
+    at the fitted magnitudes); another pattern wins only when it lowers the objective by
+    `MIN_SIGN_GAIN` (a fraction) below the present signs' best (chance correlations of the frames make
+    a few %). Returns ``(misfit at factors 1, best misfit, signs, log magnitudes)``.
+    """
+    from scipy.optimize import minimize
+
+    n = len(bounds)
+    ones, zeros = np.ones(n), np.zeros(n)
+
+    def fit(signs: np.ndarray, u0: np.ndarray) -> tuple[float, np.ndarray]:
+        f_start = misfit(signs * np.exp(u0))
+        res = minimize(lambda u: misfit(signs * np.exp(u)), u0, method="Powell", bounds=bounds,
+                       options={"xtol": 0.05, "ftol": 1e-2, "maxfev": 30 * n})
+        return (float(res.fun), res.x) if res.fun < f_start else (f_start, u0)
+
+    f0 = misfit(ones)
+    f_pos, u_pos = fit(ones, zeros)
+    if n <= 5:
+        trials = [np.array(c) for c in itertools.product((1.0, -1.0), repeat=n) if min(c) < 0]
+    else:
+        trials = [np.where(np.arange(n) == i, -1.0, 1.0) for i in range(n)]
+    scored = sorted((min(misfit(t), misfit(t * np.exp(u_pos))), i) for i, t in enumerate(trials))
+    best = (f_pos, ones, u_pos)
+    for _, i in scored[:2]:
+        f, u = fit(trials[i], zeros)
+        if f < best[0] and f < (1 - MIN_SIGN_GAIN) * f_pos:
+            best = (f, trials[i], u)
+    return f0, *best
+
+
+def _participations(config: ModelConfig, channels: Sequence[str]) -> dict[tuple[int, str], float]:
+    """{(mode index, channel): participation} where the mode moves the channel (not 0)."""
+    from .fit import default_participation
+
+    phi = {(j, ch): float(m.participation.get(ch, default_participation(config, ch)))
+           for j, m in enumerate(config.modes) for ch in channels}
+    return {k: v for k, v in phi.items() if v != 0.0}
+
+
+def _broadband_db(p: np.ndarray) -> np.ndarray:
+    """Line-free broadband level (dB) of a frequency map (:func:`vibkit.compare.mismatch.broadband_level`)."""
+    from .mismatch import broadband_level
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 10 * np.log10(broadband_level(p))
 
 
 def _clip(r: float) -> float:
@@ -150,10 +209,12 @@ def _significant(r: float | None) -> bool:
     return r is not None and r > 0 and abs(10 * math.log10(r)) > MIN_CHANGE_DB
 
 
-def _update(config: ModelConfig, comparisons: Sequence[Comparison]) -> tuple[ModelConfig, list[dict[str, Any]]]:
+def _update_lines(config: ModelConfig, comparisons: Sequence[Comparison], _run: Run,
+                  _origin: Mapping[tuple[int, str], float]) -> tuple[ModelConfig, list[dict[str, Any]], int]:
+    """One least-squares step of every listed line's amplitude from the median ratio over its order column."""
     from ..model.components import DEFAULT_POLYGON_MM
     from ..model.params import model_params
-    from .fit import SEED002_RIPPLE, _model_te1_um, default_participation
+    from .fit import SEED002_RIPPLE, _model_te1_um
 
     dt, ex = config.drivetrain, config.excitations
     changes: list[dict[str, Any]] = []
@@ -189,24 +250,80 @@ def _update(config: ModelConfig, comparisons: Sequence[Comparison]) -> tuple[Mod
         cur = ex.torque_ripple_fractions or tuple(SEED002_RIPPLE.get(h, 0.037 * 6 / h) for h in ex.torque_ripple_harmonics)
         lines("torque_ripple_harmonics", "torque_ripple_fractions", [h * e for h in ex.torque_ripple_harmonics], cur,
               lambda k: f"harmonic {ex.torque_ripple_harmonics[k]}")
-        if "torque_ripple_fractions" in repl:
+        if "torque_ripple_fractions" in repl:  # at most half the motor torque
             repl["torque_ripple_fractions"] = tuple(min(v, 0.5) for v in repl["torque_ripple_fractions"])
-    cfg = config.with_excitations(**repl) if repl else config
-    channels = [c.channel for c in comparisons[0].channels] if comparisons else []
-    modes = list(cfg.modes)
-    for j, m in enumerate(modes):
-        part = dict(m.participation)
-        for ch in channels:
-            phi = float(part.get(ch, default_participation(cfg, ch)))
-            if phi == 0.0:
-                continue  # the model has no motion of this mode at the channel: nothing to scale
-            r = _mode_ratio(comparisons, ch, m.freq_hz, m.damping_ratio)
-            if _significant(r):
-                new = round(phi * math.sqrt(_clip(r)), 5)  # type: ignore[arg-type]
-                changes.append({"parameter": f"modes.{m.name}.participation.{ch}", "before": phi, "after": new})
-                part[ch] = new
-        if part != dict(m.participation):
-            modes[j] = dataclasses.replace(m, participation=part)
-    if modes != list(cfg.modes):
-        cfg = cfg.replace(modes=tuple(modes))
-    return cfg, changes
+            for c in changes:
+                if c["parameter"].startswith("excitations.torque_ripple_fractions"):
+                    c["after"] = min(c["after"], 0.5)
+    return (config.with_excitations(**repl) if repl else config), changes, 0
+
+
+def _fit_participations(config: ModelConfig, comparisons: Sequence[Comparison], run: Run,
+                        origin: Mapping[tuple[int, str], float]) -> tuple[ModelConfig, list[dict[str, Any]], int]:
+    """Each known mode's participation at each channel, fitted on that channel's misfit itself.
+
+    A participation scales only the mode's share of the channel's output, not the dynamics, so one
+    simulation per mode with its participations at the compared channels set to 0 gives that share
+    exactly (the difference), and the maps of any participations follow from the cross-spectra of the
+    current output and the shares (:func:`vibkit.compare.overlay.combination`), the per-channel gain
+    and floors re-estimated at every trial as :func:`vibkit.compare.compare` does. The objective is
+    the channel's misfit plus the mean squared dB difference of the measured and the model's
+    line-free broadband (:func:`_broadband_db`); signs and magnitudes by
+    :func:`_signs_and_magnitudes`, magnitudes within +-`MAX_PARTICIPATION_DB` of `origin` (the
+    starting config's participations).
+    """
+    from .overlay import combination
+
+    if not comparisons or not config.modes:
+        return config, [], 0
+    channels = [c.channel for c in comparisons[0].channels]
+    phi = _participations(config, channels)
+    shares: dict[tuple[int, str], list[np.ndarray]] = {}
+    n_sims = 0
+    for j in sorted({j for j, _ in phi}):
+        chs = [ch for jj, ch in phi if jj == j]
+        zeroed = dataclasses.replace(config.modes[j], participation={**config.modes[j].participation,
+                                                                      **dict.fromkeys(chs, 0.0)})
+        without, _, n = run(config.replace(modes=(*config.modes[:j], zeroed, *config.modes[j + 1:])))
+        n_sims += n
+        for ch in chs:
+            d = [np.asarray(c.simulation[ch].values, float) - np.asarray(w.simulation[ch].values, float)
+                 for c, w in zip(comparisons, without, strict=True)]
+            if any(np.any(x != 0) for x in d):
+                shares[(j, ch)] = d
+    half = MAX_PARTICIPATION_DB * math.log(10) / 20
+    new_phi: dict[tuple[int, str], float] = {}
+    for ch in channels:
+        keys = [k for k in shares if k[1] == ch]
+        if not keys:
+            continue
+        evaluate = [combination(c, ch, [np.asarray(c.simulation[ch].values, float), *(shares[k][r] for k in keys)],
+                                full=False) for r, c in enumerate(comparisons)]
+
+        measured_bb = [_broadband_db(c.channel(ch).measured_f) for c in comparisons]
+
+        def misfit(factors: Sequence[float], evaluate=evaluate, measured_bb=measured_bb) -> float:
+            coef = [1.0, *(f - 1.0 for f in factors)]
+            tot = cells = 0.0
+            for ev, bb in zip(evaluate, measured_bb, strict=True):
+                cc = ev(coef)
+                d = bb - _broadband_db(cc.model_f)
+                d = d[np.isfinite(d)]
+                tot += (cc.misfit + (float(np.mean(d**2)) if d.size else 0.0)) * cc.n_misfit_cells
+                cells += cc.n_misfit_cells
+            return tot / cells if cells else 0.0
+
+        lo = [math.log(abs(origin.get(k, phi[k]) / phi[k])) - half for k in keys]
+        f0, best_f, signs, u = _signs_and_magnitudes(misfit, [(min(x, 0.0), max(x + 2 * half, 0.0)) for x in lo])
+        if best_f < f0:
+            for k, sk, uk in zip(keys, signs, u, strict=True):
+                if sk < 0 or abs(20 * uk / math.log(10)) > MIN_CHANGE_DB:
+                    new_phi[k] = round(float(phi[k] * sk * math.exp(uk)), 5)
+    if not new_phi:
+        return config, [], n_sims
+    modes = list(config.modes)
+    changes = []
+    for (j, ch), v in sorted(new_phi.items()):
+        modes[j] = dataclasses.replace(modes[j], participation={**modes[j].participation, ch: v})
+        changes.append({"parameter": f"modes.{modes[j].name}.participation.{ch}", "before": phi[(j, ch)], "after": v})
+    return config.replace(modes=tuple(modes)), changes, n_sims

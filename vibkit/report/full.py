@@ -236,7 +236,8 @@ def _diagnosis_sections(diagnosis: Any) -> list[Section]:
         paras.append(f"After the findings, the levels of the model's terms (line amplitudes, mode participation per "
                      f"channel) were refitted: misfit {res.misfit_findings:.3g} → {cal.misfit:.3g}. The findings were "
                      "judged before this refit, on the model as given.")
-        levels = [{"parameter": c["parameter"], "before": c["before"], "after": c["after"], "change (dB)": c["ratio_db"]}
+        levels = [{"parameter": c["parameter"], "before": c["before"], "after": c["after"], "change (dB)": c["ratio_db"],
+                   "sign changed": "yes" if c.get("sign_changed") else ""}
                   for c in cal.changes]
     return [Section("Diagnosis: model versus measurement", paras,
                     tables=(("Findings (ordered by evidence)", rows), ("Levels refitted", levels),
