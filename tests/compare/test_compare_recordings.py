@@ -66,12 +66,11 @@ def _check(physics: str, p: dict, truth: dict) -> None:
         assert hi - lo == pytest.approx(t["mode_hz_at_500_1500"][1] - t["mode_hz_at_500_1500"][0], abs=15.0)  # 3 bins
 
 
-XFAIL = pytest.mark.xfail(strict=True, reason="the 830 Hz mode adds 4-7 dB where the model's anti-resonance is already "
-                           "4-5 dB off the generator's without it; calibrated on control_cruise it is located "
-                           "(test_compare_transfer.py) but not fitted: a housing mode added to the built-in model is "
-                           "driven mostly by the mesh, so its rail-excited level cannot be reached without a 10-20 dB "
-                           "error on the mesh line, and a mode driven by the contact force spills 2 dB into "
-                           "750-800 Hz, where the model's contact force peaks (docs/diagnose.md section 8)")
+XFAIL = pytest.mark.xfail(strict=True, reason="without a reference run the 830 Hz mode is not located: it adds 4-7 dB "
+                           "where the model's valley is already 10-15 dB off the generator's, and the broadband the "
+                           "model lacks is filled up to the measured floor, which the mode's plateau is part of; "
+                           "calibrated on control_cruise it is found and fitted as a rail-driven mode "
+                           "(test_compare_transfer.py; docs/diagnose.md section 8)")
 
 WELL_BELOW = 0.75  # misfit_after at most three quarters of misfit_before
 

@@ -15,6 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover (Python 3.10)
+    import tomli as tomllib
+
 from vibkit.compare import compare, diagnose, locate
 from vibkit.compare.transfer import calibrate_transfer, estimate_transfer
 from vibkit.config import ChannelMap, Excitations, ModelConfig, ModeSpec, TransferSpec, load_config
@@ -113,6 +118,28 @@ def test_concealed_mode_is_located_as_a_hump_only_where_the_recording_has_it(mod
     near = [c for c in locate(compare(cf, calibrated)) if c.kind == "frequency" and c.sign == "excess"
             and abs(c.frequency_hz / F_MODE - 1) < 0.1]
     assert not near, [c.describe() for c in near]
+
+
+@pytest.mark.slow
+def test_concealed_mode_with_reference_is_found_and_fitted_as_a_rail_driven_mode(mode_case) -> None:
+    """Calibrated on control_cruise, the hump is named structural_mode first, within 2 % of the generator's
+    829.8 Hz, as a mode the wheel-rail force drives (the generator's is excited by the rail only); it takes
+    most of the hump's own misfit away and the whole misfit ends well below where it started."""
+    cfg, _cal, rec, _cf, (ref, ref_cfg) = mode_case
+    res = diagnose(rec, cfg, reference=ref, reference_config=ref_cfg)
+    assert res.findings, [c.describe() for c in res.components[:3]]
+    first = res.findings[0]
+    assert first.physics == "structural_mode", first.evidence
+    p = dict(first.parameters)
+    assert p["freq_hz"] == pytest.approx(F_MODE, rel=0.02)
+    assert p["drive"] == "contact"
+    assert first.local_misfit_after < 0.5 * first.local_misfit_before
+    assert res.misfit_after < 0.75 * res.misfit_before
+    # the written config holds the mode with its drive
+    from vibkit.config import parse_config
+
+    again = parse_config(tomllib.loads(res.model_config))
+    assert any(m.drive == "contact" and m.freq_hz == p["freq_hz"] for m in again.modes)
 
 
 @pytest.mark.slow

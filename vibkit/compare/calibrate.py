@@ -86,10 +86,10 @@ def calibrate(config: ModelConfig, before: Sequence[Comparison],
     best = Calibration(config, tuple(before), mis0, (), 0)
     cfg, cur, n_sims = config, tuple(before), 0
     changes: dict[str, dict[str, Any]] = {}
-    origin = _participations(config, [c.channel for c in before[0].channels] if before else [])
+    origin = participations(config, [c.channel for c in before[0].channels] if before else [])
     for _ in range(iterations):
         moved = False
-        for update in (_update_lines, _fit_participations):
+        for update in (_update_lines, fit_participations):
             new_cfg, step, n = update(cfg, cur, run, origin)
             n_sims += n
             if not step:
@@ -184,7 +184,7 @@ def _signs_and_magnitudes(misfit: Callable[[np.ndarray], float],
     return f0, *best
 
 
-def _participations(config: ModelConfig, channels: Sequence[str]) -> dict[tuple[int, str], float]:
+def participations(config: ModelConfig, channels: Sequence[str]) -> dict[tuple[int, str], float]:
     """{(mode index, channel): participation} where the mode moves the channel (not 0)."""
     from .fit import default_participation
 
@@ -258,8 +258,9 @@ def _update_lines(config: ModelConfig, comparisons: Sequence[Comparison], _run: 
     return (config.with_excitations(**repl) if repl else config), changes, 0
 
 
-def _fit_participations(config: ModelConfig, comparisons: Sequence[Comparison], run: Run,
-                        origin: Mapping[tuple[int, str], float]) -> tuple[ModelConfig, list[dict[str, Any]], int]:
+def fit_participations(config: ModelConfig, comparisons: Sequence[Comparison], run: Run,
+                        origin: Mapping[tuple[int, str], float], *,
+                        only: Sequence[int] | None = None) -> tuple[ModelConfig, list[dict[str, Any]], int]:
     """Each known mode's participation at each channel, fitted on that channel's misfit itself.
 
     A participation scales only the mode's share of the channel's output, not the dynamics, so one
@@ -277,7 +278,7 @@ def _fit_participations(config: ModelConfig, comparisons: Sequence[Comparison], 
     if not comparisons or not config.modes:
         return config, [], 0
     channels = [c.channel for c in comparisons[0].channels]
-    phi = _participations(config, channels)
+    phi = {k: v for k, v in participations(config, channels).items() if only is None or k[0] in only}
     shares: dict[tuple[int, str], list[np.ndarray]] = {}
     n_sims = 0
     for j in sorted({j for j, _ in phi}):

@@ -37,6 +37,8 @@ __all__ = ["DiagnosisResult", "Finding", "check_recordings", "diagnose", "local_
 
 log = logging.getLogger(__name__)
 
+HUMP_EXPLAINED = 0.75  # a hump's term that takes 3/4 of its own misfit away needs no 2 % drop of the whole misfit
+
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Finding:
@@ -252,10 +254,18 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             # measured shift rather than a ridge noise could make: instead of the 2 % rule it must lower the whole
             # misfit by any amount (its frequency shift also moves the per-channel gains, so the whole misfit
             # follows the level errors elsewhere more than it)
+            # a broad hump lies at the broadband level, mostly below the floor-referenced signal cells of the whole
+            # misfit, so a term that takes at least HUMP_EXPLAINED of its own (broadband) misfit away also needs the
+            # whole misfit lower by any amount only
+            def gain_needed(r: FitResult, comp: MismatchComponent = comp, loc0: float = loc0) -> float:
+                if r.candidate.physics == "torque_dependent_stiffness":
+                    return 0.0
+                if comp.width_hz > 0 and local_misfit(comp, r.comparisons) <= (1 - HUMP_EXPLAINED) * loc0:
+                    return 0.0
+                return min_improvement
+
             good = [r for r in results
-                    if local_misfit(comp, r.comparisons) <= 0.75 * loc0
-                    and r.misfit < mis * (1 - (0.0 if r.candidate.physics == "torque_dependent_stiffness"
-                                               else min_improvement))]
+                    if local_misfit(comp, r.comparisons) <= 0.75 * loc0 and r.misfit < mis * (1 - gain_needed(r))]
             if good:
                 # the rule's first (most specific) candidate wins unless another fits >10 % better
                 lowest = min(r.misfit for r in good)

@@ -292,6 +292,9 @@ def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
     return fn, max(zeta, 0.5 * df / fn)
 
 
+CONTACT_TRIAL_PARTICIPATION = 1e-3  # a contact-driven trial mode's participation (x the default direction factor)
+
+
 def default_participation(config: ModelConfig, channel: str) -> float:
     """The model's participation of a new housing mode at `channel` (housing z 1.0, y 0.6, x 0.4; others 0)."""
     try:
@@ -402,6 +405,21 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         if mis2 <= best[3]:
             best = (cfg2, par2, cmp2, mis2)
         cfg, par, cmps, mis = best
+        if comp.width_hz > 0 and set(comp.channels) <= {t.channel for t in config.transfer}:
+            # a broad hump may be a housing mode the rail excites and the mesh hardly does: the same resonance
+            # driven by the wheel-rail force alone ([[modes]] drive = "contact"); the variant that explains the
+            # hump's own cells (local misfit at most 3/4), else the lower misfit, is the candidate's fit. Only
+            # where the rail paths were calibrated on a reference run: otherwise the model's rail-driven
+            # broadband is 10-30 dB off, and a contact-driven mode fills that anywhere (on the controls it lowered
+            # the misfit by 8-11 % with nothing missing)
+            from .diagnose import local_misfit
+
+            alt = _contact_driven(config, cand, mode, comp, before, run)
+            n_sims += alt[4]
+            loc0 = local_misfit(comp, before)
+            explains = [local_misfit(comp, c) <= 0.75 * loc0 for c in (cmps, alt[2])]
+            if (explains[1] and not explains[0]) or (explains[1] == explains[0] and alt[3] < mis):
+                cfg, par, cmps, mis = alt[:4]
         if float(par["damping_ratio"]) >= 0.9 * ZETA_MAX:
             # the fit ran into its damping bound: the excess has no resonance shape (a broad level error), so
             # the candidate cannot win whatever the misfit says
@@ -455,6 +473,49 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         cmps, mis, n = run(cfg)
         n_sims += n
     return FitResult(cand, cfg, par, cmps, mis, n_sims)
+
+
+def _contact_driven(config: ModelConfig, cand: Candidate, mode: tuple[float, float], comp: MismatchComponent,
+                    before: Sequence[Comparison], run: Callable[[ModelConfig], tuple[tuple[Comparison, ...], float, int]]
+                    ) -> tuple[ModelConfig, dict[str, Any], tuple[Comparison, ...], float, int]:
+    """The structural_mode candidate as a mode driven by the wheel-rail force: (config, parameters, comparisons, misfit, n_sims).
+
+    A trial at a small participation reads the level (component ratio), then the participation at each
+    channel, sign included, is fitted on the channel's misfit as the level refit does
+    (:func:`vibkit.compare.calibrate.fit_participations`).
+    """
+    from .calibrate import fit_participations, participations
+
+    def with_mode(part: Mapping[str, float]) -> ModelConfig:
+        cfg, _ = apply_term(config, cand, None, mode, part)
+        return cfg.replace(modes=(*cfg.modes[:-1], dataclasses.replace(cfg.modes[-1], drive="contact")))
+
+    part = {ch: CONTACT_TRIAL_PARTICIPATION * default_participation(config, ch) for ch in config.channels.response}
+    for ch in comp.channels:
+        part[ch] = part[ch] or 0.1 * CONTACT_TRIAL_PARTICIPATION
+    cfg = with_mode(part)
+    cmps, mis, n_sims = run(cfg)
+    ratios = component_ratio(comp, before, cmps)
+    if ratios:
+        r_all = float(np.median(list(ratios.values())))
+        part = {ch: round(p0 * math.sqrt(min(max(ratios.get(ch, r_all), 1e-4), 1e4)), 7) for ch, p0 in part.items()}
+        cfg2 = with_mode(part)
+        cmp2, mis2, n = run(cfg2)
+        n_sims += n
+        if mis2 <= mis:
+            cfg, cmps, mis = cfg2, cmp2, mis2
+    j = len(cfg.modes) - 1
+    cfg3, step, n = fit_participations(cfg, cmps, run, participations(cfg, list(cfg.channels.response)), only=[j])
+    n_sims += n
+    if step:
+        cmp3, mis3, n = run(cfg3)
+        n_sims += n
+        if mis3 < mis:
+            cfg, cmps, mis = cfg3, cmp3, mis3
+    m = cfg.modes[j]
+    par = {"freq_hz": m.freq_hz, "damping_ratio": m.damping_ratio, "name": m.name, "drive": "contact",
+           "participation": dict(m.participation)}
+    return cfg, par, cmps, mis, n_sims
 
 
 def _wheelset_modes(config: ModelConfig) -> list[dict[str, Any]]:
