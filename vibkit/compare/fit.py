@@ -376,15 +376,10 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         best = (cfg1, par1, cmp1, mis1)
         ratios = component_ratio(comp, before, cmp1)
 
-        def scaled(p_in: dict[str, float], rat: dict[str, float]) -> dict[str, float]:
-            r_all = float(np.median(list(rat.values()))) if rat else 1.0
-            return {ch: round(p0 * math.sqrt(min(max(rat.get(ch, r_all), 1e-4), 1e4)), 4) if ch in rat or p0 else 0.0
-                    for ch, p0 in p_in.items()}
-
         if ratios and float(np.median(list(ratios.values()))) > 10.0:
             # the trial added too little to show its own shape (e.g. a transfer path the model gets 20-30 dB
             # low): bring its level to the measured one first, then read its shape
-            part0 = scaled(part0, ratios)
+            part0 = _scaled(part0, ratios)
             cfg1, par1 = apply_term(config, cand, None, mode, part0)
             cmp1, mis1b, n = run(cfg1)
             n_sims += n
@@ -398,7 +393,7 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
             z2 = float(np.clip(mode[1] * mode[1] / z_sim, 0.002, ZETA_MAX))
         else:  # the trial's own shape could not be read: no coupling correction
             fn2, z2 = mode
-        part = scaled(part0, ratios)
+        part = _scaled(part0, ratios)
         cfg2, par2 = apply_term(config, cand, None, (fn2, z2), part)
         cmp2, mis2, n = run(cfg2)
         n_sims += n
@@ -475,6 +470,14 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
     return FitResult(cand, cfg, par, cmps, mis, n_sims)
 
 
+def _scaled(part: Mapping[str, float], ratios: Mapping[str, float], digits: int = 4) -> dict[str, float]:
+    """Participations scaled by the least-squares power ratio per channel (the median ratio where a channel has
+    none; 0 stays 0 unless the channel has its own ratio), at most +-40 dB."""
+    r_all = float(np.median(list(ratios.values()))) if ratios else 1.0
+    return {ch: round(p0 * math.sqrt(min(max(ratios.get(ch, r_all), 1e-4), 1e4)), digits) if ch in ratios or p0 else 0.0
+            for ch, p0 in part.items()}
+
+
 def _contact_driven(config: ModelConfig, cand: Candidate, mode: tuple[float, float], comp: MismatchComponent,
                     before: Sequence[Comparison], run: Callable[[ModelConfig], tuple[tuple[Comparison, ...], float, int]]
                     ) -> tuple[ModelConfig, dict[str, Any], tuple[Comparison, ...], float, int]:
@@ -497,8 +500,7 @@ def _contact_driven(config: ModelConfig, cand: Candidate, mode: tuple[float, flo
     cmps, mis, n_sims = run(cfg)
     ratios = component_ratio(comp, before, cmps)
     if ratios:
-        r_all = float(np.median(list(ratios.values())))
-        part = {ch: round(p0 * math.sqrt(min(max(ratios.get(ch, r_all), 1e-4), 1e4)), 7) for ch, p0 in part.items()}
+        part = _scaled(part, ratios, digits=7)
         cfg2 = with_mode(part)
         cmp2, mis2, n = run(cfg2)
         n_sims += n
