@@ -68,6 +68,8 @@ def test_rail_only_keeps_the_rail_and_nothing_else() -> None:
     assert ex.rail_irregularity and not (ex.polygon_orders or ex.mesh_harmonics or ex.pinion_orders
                                          or ex.torque_ripple_harmonics or ex.eccentricity)
     assert [m.name for m in rail_only(cfg.replace(modes=(*cfg.modes, ModeSpec("x", 830.0))), ["housing-1"]).modes] == ["housing-1"]
+    assert rail_only(cfg, []).modes == ()  # measured through modes the config no longer has: none kept
+    assert rail_only(cfg, None).modes == cfg.modes
 
 
 def test_superposition_split_is_exact_for_the_linear_contact() -> None:

@@ -888,8 +888,10 @@ def _simulate_with_transfer(config: ModelConfig, profile: OperatingProfile, *, f
     missing = [m for m in through if m not in names]
     if missing:
         log.info("[[transfer]] was measured through mode(s) %s, which the config no longer has", ", ".join(missing))
-    rail = simulate(rail_only(base, [m for m in through if m in names]), profile, fs_out=fs_out, template=template,
-                    seed=seed, progress=part(0.5))
+    # a curve measured with every mode (``modes`` empty) keeps them all; else the modes it was measured through
+    # that the config still has (none left: the rail path alone)
+    keep = None if any(not t.modes for t in config.transfer) else [m for m in through if m in names]
+    rail = simulate(rail_only(base, keep), profile, fs_out=fs_out, template=template, seed=seed, progress=part(0.5))
     out = apply_transfer(config.transfer, full, rail)
     refs = sorted({t.reference for t in config.transfer if t.reference})
     return out.with_metadata(model_config=dumps_config(config),

@@ -35,9 +35,10 @@ __all__ = ["apply_transfer", "check_transfer", "fir_from_curve", "rail_only"]
 def rail_only(config: ModelConfig, modes: Sequence[str] | None = None) -> ModelConfig:
     """`config` with every deterministic excitation off: only the rail irregularity drives the model.
 
-    `modes`: keep only the [[modes]] of these names (the paths a transfer curve was measured through).
+    `modes`: keep only the [[modes]] of these names (the paths a transfer curve was measured through);
+    None keeps every mode, an empty sequence none.
     """
-    if modes:
+    if modes is not None:
         keep = set(modes)
         config = config.replace(modes=tuple(m for m in config.modes if m.name in keep))
     return config.replace(transfer=()).with_excitations(
