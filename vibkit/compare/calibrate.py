@@ -26,7 +26,7 @@ or changes a damping. Each iteration has two steps, each simulated and compared:
   at a sensor decides how it interferes with its neighbours; the default participations only guess it:
   the magnitudes (Powell, in dB, within +-`MAX_PARTICIPATION_DB` of the starting config's) are fitted
   with the present signs and with the two best other sign patterns, and another pattern wins only
-  when it lowers the channel's objective by `MIN_SIGN_GAIN` more.
+  when it ends `MIN_SIGN_GAIN` (10 %) below the present signs' best.
 
 The calibrated config is kept only when it lowers the misfit, and each change is reported with its
 value before and after. The participations it gives are effective values of the built-in model (they
@@ -52,7 +52,7 @@ __all__ = ["Calibration", "calibrate"]
 
 MIN_CHANGE_DB = 1.0  # a level within 1 dB of the measurement is left alone
 MAX_RATIO = 1e3  # at most 30 dB per iteration
-MIN_SIGN_GAIN = 0.1  # a participation changes sign only when that lowers its channel's objective by 10 % more
+MIN_SIGN_GAIN = 0.1  # another sign pattern must end 10 % below the present signs' best objective
 MAX_PARTICIPATION_DB = 20.0  # a participation's magnitude stays within +-20 dB of the starting config's
 
 Run = Callable[[ModelConfig], tuple[tuple[Comparison, ...], float, int]]
