@@ -27,7 +27,7 @@ from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
 from .naming import candidates_for, order_scale, torque_candidates
-from .overlay import Comparison, Simulator, compare, recompare, response_channels, simulate_like
+from .overlay import Comparison, Simulator, compare, recompare, response_channels
 from .transfer import with_reference
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -199,8 +199,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         out = []
         for i, r in enumerate(recs):
             if i in first:  # the same recording, speed and options: only the model side is made again
-                sim = simulator(cfg, r) if simulator is not None else simulate_like(cfg, r, speed=first[i].speed)
-                c = recompare(first[i], sim, config=cfg)
+                c = recompare(first[i], config=cfg, simulator=simulator)
             else:
                 c = first[i] = compare(r, cfg, simulator=simulator, speed=known.get(i), alpha=alpha, **compare_options)
             out.append(c)

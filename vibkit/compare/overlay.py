@@ -296,7 +296,7 @@ def compare(rec: Recording, config: ModelConfig, *, simulation: Recording | None
     if speed is None:
         speed = speed_of(rec, config)
     if simulation is None:
-        simulation = simulator(config, rec) if simulator is not None else simulate_like(config, rec, speed=speed)
+        simulation = _simulate(config, rec, speed, simulator)
     options = dict(frame_s=frame_s, speed_bin_kmh=speed_bin_kmh, max_speed_bins=max_speed_bins, min_frames=min_frames,
                    max_order=max_order, revs_per_frame=revs_per_frame, alpha=alpha, f_min_hz=f_min_hz,
                    floor_width_hz=floor_width_hz, transfer_octaves=transfer_octaves)
@@ -319,7 +319,7 @@ def _assemble(rec: Recording, config: ModelConfig, simulation: Recording, speed:
         opts = {**options, "transfer_octaves": 0.0 if n in calibrated else options["transfer_octaves"]}
         mm = measured.get(n)
         if mm is None or mm.options != _measured_key(speed, dt.mesh_order, opts):
-            mm = _measured_maps(rec[n], speed, dt.mesh_order, source=src, **opts)
+            mm = _measured_maps(rec[n], speed, dt.mesh_order, opts, src)
         out.append(_compare_channel(rec[n], mm, simulation[n], speed))
     cells = sum(c.n_misfit_cells for c in out)
     misfit = float(sum(c.misfit * c.n_misfit_cells for c in out) / cells) if cells else 0.0
@@ -335,14 +335,22 @@ _OPTIONS = ("frame_s", "speed_bin_kmh", "max_speed_bins", "min_frames", "max_ord
             "f_min_hz", "floor_width_hz", "transfer_octaves")
 
 
-def recompare(cmp: Comparison, simulation: Recording, *, config: ModelConfig | None = None,
-              channels: tuple[str, ...] | None = None) -> Comparison:
-    """`cmp` made again with another `simulation`: same recording, speed reference and options.
+def _simulate(config: ModelConfig, rec: Recording, speed: SpeedReference, simulator: Simulator | None) -> Recording:
+    return simulator(config, rec) if simulator is not None else simulate_like(config, rec, speed=speed)
 
-    `config` defaults to ``cmp.config``; `channels` restricts the comparison to those response
-    channels (the simulation needs only them).
+
+def recompare(cmp: Comparison, simulation: Recording | None = None, *, config: ModelConfig | None = None,
+              channels: tuple[str, ...] | None = None, simulator: Simulator | None = None) -> Comparison:
+    """`cmp` made again with another simulation: same recording, speed reference and options.
+
+    `config` defaults to ``cmp.config``; without `simulation` it is simulated as :func:`compare` does
+    (`simulator`, default :func:`simulate_like` driven by ``cmp.speed``); `channels` restricts the
+    comparison to those response channels (the simulation needs only them). The measured maps of
+    `cmp` are reused.
     """
     config = cmp.config if config is None else config
+    if simulation is None:
+        simulation = _simulate(config, cmp.recording, cmp.speed, simulator)
     if channels is not None:
         config = config.replace(channels=dataclasses.replace(config.channels, response=tuple(channels)))
     names = response_channels(cmp.recording, config)
@@ -424,7 +432,6 @@ class _Measured:
     n_angle_frames: int
     fmask: NDArray[np.bool_]
     valid_bin: NDArray[np.bool_]
-    valid_o: NDArray[np.bool_]
     bad_o: NDArray[np.bool_]  # (n_bins, n_orders) order cells outside the compared frequency range
     counts: NDArray[np.int64]
     counts_o: NDArray[np.int64]
@@ -454,14 +461,11 @@ def _measured_key(speed: SpeedReference, mesh_order: int, options: Mapping[str, 
     return (id(speed), mesh_order, *sorted(options.items()))
 
 
-def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, *, frame_s: float,
-                   speed_bin_kmh: float, max_speed_bins: int, min_frames: int, max_order: float | None,
-                   revs_per_frame: int, alpha: float, f_min_hz: float, floor_width_hz: float,
-                   transfer_octaves: float, source: str) -> _Measured:
-    options = _measured_key(speed, mesh_order, dict(
-        frame_s=frame_s, speed_bin_kmh=speed_bin_kmh, max_speed_bins=max_speed_bins, min_frames=min_frames,
-        max_order=max_order, revs_per_frame=revs_per_frame, alpha=alpha, f_min_hz=f_min_hz,
-        floor_width_hz=floor_width_hz, transfer_octaves=transfer_octaves))
+def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, opts: Mapping[str, Any],
+                   source: str) -> _Measured:
+    """The measured side of one channel's comparison with the compare options `opts` (keys `_OPTIONS`)."""
+    (frame_s, speed_bin_kmh, max_speed_bins, min_frames, max_order, revs_per_frame, alpha, f_min_hz, floor_width_hz,
+     transfer_octaves) = (opts[k] for k in _OPTIONS)
     nperseg = _frame_len(meas.fs, frame_s)
     f_max = 0.45 * meas.fs
     drift = DRIFT_REL if speed.source != "tacho" else 0.0  # a radius error moves no tacho-referenced order
@@ -523,9 +527,8 @@ def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, *, fra
         warnings.simplefilter("ignore", RuntimeWarning)
         whole = np.nanmean(pf_m, axis=0)
     return _Measured(
-        options=options, nperseg=nperseg, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders, drift=drift, edges=edges, freqs=freqs,
-        orders=orders, which_a=which_a, n_angle_frames=pa_m.shape[0], fmask=fmask, valid_bin=valid_bin,
-        valid_o=valid_o, bad_o=bad_o, counts=counts, counts_o=counts_o, dof=dof, dof_o=dof_o, vb=vb, fw=fw, fw_o=fw_o,
+        options=_measured_key(speed, mesh_order, opts), nperseg=nperseg, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders, drift=drift, edges=edges, freqs=freqs,
+        orders=orders, which_a=which_a, n_angle_frames=pa_m.shape[0], fmask=fmask, valid_bin=valid_bin, bad_o=bad_o, counts=counts, counts_o=counts_o, dof=dof, dof_o=dof_o, vb=vb, fw=fw, fw_o=fw_o,
         pf=pf_m, po=po_m, half=half, half_o=half_o,
         sig=K.db_sigma(np.maximum(dof, 1.0))[:, None] * math.sqrt(2.0),
         sig_o=K.db_sigma(np.maximum(dof_o, 1.0))[:, None] * math.sqrt(2.0),
@@ -634,21 +637,18 @@ def _compare_maps(meas: Channel, mm: _Measured, pf_raw: NDArray, po_s: NDArray, 
         with np.errstate(divide="ignore", invalid="ignore"):
             lm, ls = 10 * np.log10(pf_m), 10 * np.log10(pf_s)
             both = (lm - 10 * np.log10(mfl_f) > z_f * sig) & (ls - 10 * np.log10(sfl_f) > z_f * sig)
+        spread = 0.0
+        if int(both.sum()) >= 10:
+            dd = (lm - ls)[both]
+            mad = 1.4826 * float(np.median(np.abs(dd - np.median(dd))))
+            stat = float(np.median(np.broadcast_to(sig, lm.shape)[both]))
+            spread = math.sqrt(max(mad**2 - stat**2, 0.0))  # beyond the estimators' own scatter
         ex_f, de_f = _significance(pf_m, pf_s, ref_f, mfl_f, mm.freqs, float(mm.freqs[1] - mm.freqs[0]), sig, z_f, mm.drift)
         ex_o, de_o = _significance(po_m, po_s, ref_o, mfl_o, mm.orders, 1.0 / mm.revs_per_frame, sig_o, z_o, mm.drift)
     else:
-        curve_db = np.full(mm.freqs.size, np.nan)
-        both = np.zeros(pf_m.shape, bool)
+        curve_db, spread = np.full(mm.freqs.size, np.nan), 0.0
         ex_f = de_f = np.zeros(pf_m.shape, bool)
         ex_o = de_o = np.zeros(po_m.shape, bool)
-    n_both = int(both.sum())
-    if n_both >= 10:
-        dd = (lm - ls)[both]  # lm, ls exist: both has cells only when full
-        mad = 1.4826 * float(np.median(np.abs(dd - np.median(dd))))
-        stat = float(np.median(np.broadcast_to(sig, lm.shape)[both]))
-        spread = math.sqrt(max(mad**2 - stat**2, 0.0))  # beyond the estimators' own scatter
-    else:
-        spread = 0.0
     with warnings.catch_warnings():  # columns outside [f_min_hz, 0.45 fs] are NaN in every bin
         warnings.simplefilter("ignore", RuntimeWarning)
         whole_s = np.nanmean(pf_s, axis=0)
