@@ -162,3 +162,39 @@ def test_an_order_component_must_be_a_line_in_the_order_map(base_config) -> None
     prom_f, sig_f = line_prominence(flank, [cmp])
     assert prom_f < LINE_SIGMAS * sig_f
     assert candidates_for(flank, base_config, [cmp]) == []
+
+
+def test_mode_frequency_fit_is_not_pulled_by_a_line_crossing_it(base_config) -> None:
+    """A lightly damped mode the config lacks, excited by broadband only, at 1600 Hz; the run-up's strong mesh
+    line (20 % stronger than the model's) sweeps 1311-2621 Hz and crosses it in one speed bin. The curve fit of
+    a column component (as located where a model line in the window makes the hump search pass the hump
+    over, e.g. concealed_mode_runup) must give the mode, not the line: per speed bin the excess is read
+    relative to that bin's model level and the bins are combined by their median (the line's power
+    difference is thousands of times the mode's; the plain mean over the bins gave 1313 Hz)."""
+    import dataclasses
+
+    from vibkit.compare import locate
+    from vibkit.compare.fit import fit_mode_shape
+
+    start = base_config.with_excitations(mesh_amplitudes=(10.0,))
+    truth = start.replace(modes=(*start.modes, ModeSpec("x", 1600.0, 0.015, {"GB_Z": 0.1, "GB_Y": 0.06})))
+    rec = toy_recording(truth.with_excitations(mesh_amplitudes=(12.0,)), fs=10_000.0, seed=4)
+    cmp = compare(rec, start, simulation=toy_simulate(start, rec), speed=speed_of_rec(rec, start))
+    near = [c for c in locate(cmp) if c.kind == "frequency" and c.sign == "excess" and abs(c.frequency_hz / 1600 - 1) < 0.03]
+    assert near, [c.describe() for c in locate(cmp)[:5]]
+    for comp in (near[0], dataclasses.replace(near[0], width_hz=0.0)):  # the hump and the column fit
+        fn, zeta = fit_mode_shape(comp, [cmp])
+        assert fn == pytest.approx(1600.0, rel=0.005)
+        assert zeta == pytest.approx(0.015, abs=0.005)
+
+
+def test_known_mode_at_is_the_half_power_band_within_six_percent(base_config) -> None:
+    from vibkit.compare.naming import known_mode_at
+
+    rec = toy_recording(base_config, fs=10_000.0, duration_s=4.0)
+    cmp = compare(rec, base_config, simulation=toy_simulate(base_config, rec), speed=speed_of_rec(rec, base_config))
+    cfg = base_config.replace(modes=(*base_config.modes, ModeSpec("wheel-rail", 750.0, 0.08)))
+    assert known_mode_at(cfg, 402.6, [cmp]).name == "housing-1"  # 2 zeta f = 16 Hz
+    assert known_mode_at(cfg, 425.0, [cmp]) is None
+    assert known_mode_at(cfg, 790.0, [cmp]).name == "wheel-rail"
+    assert known_mode_at(cfg, 800.0, [cmp]) is None  # inside 2 zeta f = 120 Hz, but beyond the 6 % of a near mode

@@ -37,7 +37,7 @@ __all__ = ["DiagnosisResult", "Finding", "check_recordings", "diagnose", "local_
 
 log = logging.getLogger(__name__)
 
-HUMP_EXPLAINED = 0.75  # a hump's term that takes 3/4 of its own misfit away needs no 2 % drop of the whole misfit
+EXPLAINED = 0.75  # a term that takes 3/4 of its component's own misfit away needs no 2 % drop of the whole misfit
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -253,13 +253,14 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             # measured shift rather than a ridge noise could make: instead of the 2 % rule it must lower the whole
             # misfit by any amount (its frequency shift also moves the per-channel gains, so the whole misfit
             # follows the level errors elsewhere more than it)
-            # a broad hump lies at the broadband level, mostly below the floor-referenced signal cells of the whole
-            # misfit, so a term that takes at least HUMP_EXPLAINED of its own (broadband) misfit away also needs the
-            # whole misfit lower by any amount only
+            # the whole misfit averages every cell of every channel and map and hardly sees a component that is
+            # narrow, on one channel, or a broad hump at the broadband level (below the floor-referenced signal
+            # cells): a term that takes at least EXPLAINED of its component's own misfit away needs the whole
+            # misfit lower by any amount only
             def gain_needed(r: FitResult, comp: MismatchComponent = comp, loc0: float = loc0) -> float:
                 if r.candidate.physics == "torque_dependent_stiffness":
                     return 0.0
-                if comp.width_hz > 0 and local_misfit(comp, r.comparisons) <= (1 - HUMP_EXPLAINED) * loc0:
+                if local_misfit(comp, r.comparisons) <= (1 - EXPLAINED) * loc0:
                     return 0.0
                 return min_improvement
 
@@ -279,7 +280,8 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         ev = best.candidate.evidence
         if ruled:
             ev += "; ruled out by refit: " + ", ".join(
-                f"{p} (misfit {m:.1f})" if np.isfinite(m) else f"{p} (no resonance shape)" for p, m in ruled)
+                f"{r.candidate.physics} (misfit {r.misfit:.1f})" if np.isfinite(r.misfit)
+                else f"{r.candidate.physics} ({r.rejected or 'no fit'})" for r in others)
         loc_b, loc_a = local_misfit(comp, cur), local_misfit(comp, best.comparisons)
         ev += (f"; misfit {mis:.1f} -> {best.misfit:.1f} dB^2 with the term ({loc_b:.1f} -> {loc_a:.1f} dB^2 at the "
                "component itself)")

@@ -29,8 +29,8 @@ from scipy import optimize
 
 from ..config import Eccentricity, ModelConfig, ModeSpec
 from ..errors import ParameterError
-from .mismatch import MismatchComponent
-from .naming import Candidate
+from .mismatch import HUMP_MAX_MODEL_OVER_DB, MismatchComponent
+from .naming import Candidate, known_mode_at
 from .overlay import Comparison
 
 __all__ = ["FitResult", "apply_term", "fit_mode_shape"]
@@ -51,6 +51,7 @@ class FitResult:
     comparisons: tuple[Comparison, ...]
     misfit: float
     n_simulations: int
+    rejected: str = ""  # why the fit cannot be the term whatever its misfit (then misfit is inf)
 
 
 def _model_te1_um(config: ModelConfig) -> float:
@@ -197,24 +198,10 @@ def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],
     if comp.width_hz > 0:
         return _fit_hump(comp, comparisons, trial)
     f0 = comp.frequency_hz
-    fs_list, ex_list = [], []
-    for k, cmp in enumerate(comparisons):
-        for c in cmp.channels:
-            if c.channel not in comp.channels:
-                continue
-            f = c.frequency_hz
-            sel = (f > 0.8 * f0) & (f < 1.2 * f0)
-            top = c.measured_f if trial is None else trial[k].channel(c.channel).model_f
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                e = np.nanmean(np.clip(top[:, sel] - c.model_f[:, sel], 0, None), axis=0)
-            if np.isfinite(e).all() and e.max() > 0:
-                fs_list.append(f[sel])
-                ex_list.append(e / e.max())
-    if not ex_list:
+    prof = _excess_profile(comp, comparisons, trial, 0.8 * f0, 1.2 * f0)
+    if prof is None:
         return f0, 0.02
-    f = fs_list[0]
-    e = np.mean([np.interp(f, ff, ee) for ff, ee in zip(fs_list, ex_list, strict=True)], axis=0)
+    f, e = prof
 
     def model(ff: np.ndarray, a: float, fn: float, zeta: float, c: float) -> np.ndarray:
         r = ff / fn
@@ -227,10 +214,42 @@ def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],
         fn, zeta = float(popt[1]), float(popt[2])
     except (RuntimeError, ValueError):
         return f_peak, 0.02
-    df = float(f[1] - f[0])
     # the frame's Hann window widens a peak by about 1.5 bins: do not report a damping below that resolution
-    zeta = max(zeta, 0.5 * df / fn)
-    return fn, zeta
+    return fn, max(zeta, 0.5 * float(f[1] - f[0]) / fn)
+
+
+def _excess_profile(comp: MismatchComponent, comparisons: Sequence[Comparison], trial: Sequence[Comparison] | None,
+                    lo: float, hi: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The excess over the model in ``(lo, hi)`` Hz on `comp`'s channels, each normalised to 1, averaged.
+
+    Per channel and speed bin the excess of the measurement (or of the `trial` model) over the model,
+    in units of that bin's median model level over the window, the cells where the model has a line
+    left out, then the median over the bins: a line crossing the window (a run-up's mesh sweep) is
+    thousands of times a resonance's excess in linear power and would otherwise be what is fitted.
+    """
+    fs_list, ex_list = [], []
+    for k, cmp in enumerate(comparisons):
+        for c in cmp.channels:
+            if c.channel not in comp.channels:
+                continue
+            f = c.frequency_hz
+            sel = (f > lo) & (f < hi)
+            top = c.measured_f if trial is None else trial[k].channel(c.channel).model_f
+            ps = c.model_f[:, sel]
+            with warnings.catch_warnings(), np.errstate(divide="ignore", invalid="ignore"):
+                warnings.simplefilter("ignore", RuntimeWarning)
+                level = np.nanmedian(ps, axis=1, keepdims=True)
+                line = 10 * np.log10(ps / c.floor_f[:, sel]) > HUMP_MAX_MODEL_OVER_DB
+                e = np.nanmedian(np.where(line, np.nan, np.clip(top[:, sel] - ps, 0, None) / level), axis=0)
+            ok = np.isfinite(e)
+            if ok.sum() >= 0.5 * e.size and e[ok].max() > 0:
+                e = np.interp(f[sel], f[sel][ok], e[ok])  # a column with a model line in every bin: from its neighbours
+                fs_list.append(f[sel])
+                ex_list.append(e / e.max())
+    if not ex_list:
+        return None
+    f = fs_list[0]
+    return f, np.mean([np.interp(f, ff, ee) for ff, ee in zip(fs_list, ex_list, strict=True)], axis=0)
 
 
 def _sdof_power(ff: np.ndarray, fn: float, zeta: float) -> np.ndarray:
@@ -360,6 +379,7 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
     ph = cand.physics
     n_sims = 0
     mode = None
+    rejected = ""
     if ph == "structural_mode":
         mode = fit_mode_shape(comp, before)
         if mode[1] >= 0.9 * ZETA_MAX:
@@ -400,13 +420,14 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         if mis2 <= best[3]:
             best = (cfg2, par2, cmp2, mis2)
         cfg, par, cmps, mis = best
-        if comp.width_hz > 0 and set(comp.channels) <= {t.channel for t in config.transfer}:
-            # a broad hump may be a housing mode the rail excites and the mesh hardly does: the same resonance
-            # driven by the wheel-rail force alone ([[modes]] drive = "contact"); the variant that explains the
-            # hump's own cells (local misfit at most 3/4), else the lower misfit, is the candidate's fit. Only
-            # where the rail paths were calibrated on a reference run: otherwise the model's rail-driven
-            # broadband is 10-30 dB off, and a contact-driven mode fills that anywhere (on the controls it lowered
-            # the misfit by 8-11 % with nothing missing)
+        if comp.width_hz == 0 or set(comp.channels) <= {t.channel for t in config.transfer}:
+            # the mode may be a housing mode the rail excites and the mesh hardly does (a mesh-driven one rings
+            # where a run-up's mesh sweeps through it): the same resonance driven by the wheel-rail force alone
+            # ([[modes]] drive = "contact"); the variant that explains the component's own cells (local misfit at
+            # most 3/4), else the lower misfit, is the candidate's fit. For a broad hump only where the rail paths
+            # were calibrated on a reference run: otherwise the model's rail-driven broadband is 10-30 dB off, and
+            # a contact-driven hump fills that anywhere (on the controls it lowered the misfit by 8-11 % with
+            # nothing missing); a column stands out of the broadband by itself
             from .diagnose import local_misfit
 
             alt = _contact_driven(config, cand, mode, comp, before, run)
@@ -415,12 +436,21 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
             explains = [local_misfit(comp, c) <= 0.75 * loc0 for c in (cmps, alt[2])]
             if (explains[1] and not explains[0]) or (explains[1] == explains[0] and alt[3] < mis):
                 cfg, par, cmps, mis = alt[:4]
-        if float(par["damping_ratio"]) >= 0.9 * ZETA_MAX:
+        known = None if cand.parameters.get("replaces") else known_mode_at(
+            config, float(par["freq_hz"]), before, damping_ratio=float(par["damping_ratio"]))
+        if known is not None:
+            # the fit moved the new mode into a known mode's band, or made it so broad that it covers one: what it
+            # fits is that mode's level or damping
+            rejected = (f"fitted at {float(par['freq_hz']):.1f} Hz, zeta {float(par['damping_ratio']):.3f}, over the "
+                        f"band of the known mode {known.name!r}")
+            log.info("structural_mode %s (%.1f Hz): a level mismatch of that mode", rejected, known.freq_hz)
+            mis = math.inf
+        elif float(par["damping_ratio"]) >= 0.9 * ZETA_MAX:
             # the fit ran into its damping bound: the excess has no resonance shape (a broad level error), so
             # the candidate cannot win whatever the misfit says
             log.info("structural_mode at %.1f Hz: damping ratio %.2f at the fit's bound: not a resonance",
                      comp.frequency_hz, float(par["damping_ratio"]))
-            mis = math.inf
+            rejected, mis = "no resonance shape", math.inf
     elif ph in ("wheel_polygonization", "gear_eccentricity", "motor_torque_ripple", "mesh_harmonics"):
         cfg1, par1 = apply_term(config, cand, None, mode)
         cmp1, mis1, n = run(cfg1)
@@ -467,7 +497,7 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         cfg, par = apply_term(config, cand, None, mode)
         cmps, mis, n = run(cfg)
         n_sims += n
-    return FitResult(cand, cfg, par, cmps, mis, n_sims)
+    return FitResult(cand, cfg, par, cmps, mis, n_sims, rejected)
 
 
 def _scaled(part: Mapping[str, float], ratios: Mapping[str, float], digits: int = 4) -> dict[str, float]:

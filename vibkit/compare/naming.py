@@ -42,7 +42,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..config import ModelConfig
+from ..config import ModelConfig, ModeSpec
 from ..errors import VibkitError
 from .mismatch import MismatchComponent
 from .overlay import Comparison
@@ -52,6 +52,7 @@ __all__ = ["PHYSICS", "Candidate", "candidates_for", "order_scale", "torque_cand
 log = logging.getLogger(__name__)
 
 LINE_SIGMAS = 3.0  # an order component must stand this many cell sigmas above the order spectrum beside it
+NEAR_MODE_REL = 0.06  # an excess within 6 % of a known mode may be that mode retuned (module docstring)
 
 PHYSICS = ("wheel_polygonization", "structural_mode", "wheelset_flexibility", "gear_eccentricity", "mesh_harmonics",
            "motor_torque_ripple", "torque_dependent_stiffness", "contact_loss", "track_irregularity", "none")
@@ -73,16 +74,21 @@ class Candidate:
 
 def wheelset_mode_hz(config: ModelConfig) -> tuple[float, ...]:
     """Wheelset bending frequencies the model would add with ``wheelset_flexible`` (seed 000: 338, 381, 591 Hz)."""
+    return tuple(m.freq_hz for m in _wheelset_modes(config))
+
+
+def _wheelset_modes(config: ModelConfig) -> tuple[ModeSpec, ...]:
+    """The wheelset bending modes of the model's parameters as ModeSpec (frequency and damping; seed 000 FE)."""
     try:
         from ..model import params as _mp
 
         mp = _mp.model_params(config)
         modes = getattr(mp, "wheelset_modes", None)
         if modes:
-            return tuple(float(m.freq_hz) for m in modes)
+            return tuple(ModeSpec(str(m.name), float(m.freq_hz), float(m.damping_ratio)) for m in modes)
     except (ImportError, AttributeError, KeyError, VibkitError):  # no model params: seed 000's FE modes
         pass
-    return (338.0, 381.0, 591.0)
+    return tuple(ModeSpec(f"wheelset-{i + 1}", f, 0.05) for i, f in enumerate((338.0, 381.0, 591.0)))
 
 
 def order_scale(comparisons: Sequence[Comparison], *, max_rel: float = 0.01) -> float:
@@ -352,10 +358,10 @@ def _frequency_candidates(comp: MismatchComponent, config: ModelConfig,
         # a structure's resonance is excited at every speed (rail roughness is broadband): an excess at a fixed
         # frequency in fewer than half of the speed bins where it could be seen is an order line crossing there
         return []
-    near_mode = [m for m in config.modes if abs(m.freq_hz - f) <= max(0.06 * m.freq_hz, 10.0)]
+    near_mode = [m for m in config.modes if _near_mode(m, f)]
     torques = {round(c.mean_torque_nm) for c in comparisons if c.mean_torque_nm is not None}
-    inside = [m for m in near_mode if abs(m.freq_hz - f) <= max(2.0 * m.damping_ratio * m.freq_hz, 2.0 * _df(comparisons))]
-    if inside and len(torques) < 2:
+    inside = known_mode_at(config, f, comparisons)
+    if inside is not None and len(torques) < 2:
         return []  # within a known mode's half-power band: a level mismatch of that mode, not left-out physics
     if near_mode and len(torques) >= 2:
         m = min(near_mode, key=lambda m: abs(m.freq_hz - f))
@@ -489,6 +495,32 @@ def _separable(comp: MismatchComponent, comparisons: Sequence[Comparison]) -> bo
     v_lo, v_hi = comp.speed_kmh
     move = comp.frequency_hz * (v_hi - v_lo) / max(0.5 * (v_hi + v_lo), 1e-9)
     return move >= 2.0 * _df(comparisons)
+
+
+def known_mode_at(config: ModelConfig, freq_hz: float, comparisons: Sequence[Comparison], *,
+                  damping_ratio: float = 0.0) -> ModeSpec | None:
+    """The config's mode nearest `freq_hz` if `freq_hz` lies within its half-power bandwidth (``2 zeta f``, at
+    least 2 bins, at most the 6 % of a near mode) of it, or if it lies within the bandwidth of a resonance
+    at `freq_hz` of damping `damping_ratio` (a broad fitted mode that covers a known one).
+
+    An excess there is a level or damping mismatch of that mode, and a new mode fitted there duplicates
+    it (two resonances whose bands overlap that much cannot be told apart by their spectrum). With a
+    flexible wheelset its bending modes are modes of the model too.
+    """
+    df = _df(comparisons)
+    modes = (*config.modes, *(_wheelset_modes(config) if config.structure.wheelset_flexible else ()))
+
+    def inside(m: ModeSpec) -> bool:
+        d = abs(m.freq_hz - freq_hz)
+        return (_near_mode(m, freq_hz) and d <= max(2.0 * m.damping_ratio * m.freq_hz, 2.0 * df)) or (
+            d <= 2.0 * damping_ratio * freq_hz)
+
+    near = [m for m in modes if inside(m)]
+    return min(near, key=lambda m: abs(m.freq_hz - freq_hz)) if near else None
+
+
+def _near_mode(m: ModeSpec, freq_hz: float) -> bool:
+    return abs(m.freq_hz - freq_hz) <= max(NEAR_MODE_REL * m.freq_hz, 10.0)
 
 
 def _df(comparisons: Sequence[Comparison]) -> float:
