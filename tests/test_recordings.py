@@ -447,6 +447,30 @@ def test_concealed_band_is_present(name: str, channel: str, f0: float, half_widt
     assert band_excess_db(name, channel, f0, half_width) > 3
 
 
+def test_runup_mode_shows_between_the_mesh_crossings() -> None:
+    """concealed_mode_runup: in the whole-record spectrum the 1432 Hz mode's half-power band is within 1 dB
+    of the counterfactual's (the mesh sweep's plateau covers it), but in every short-time spectrum whose
+    mesh line is more than 100 Hz away the band stands well above it (median over those frames > 6 dB):
+    the speed x frequency view shows what the plain spectrum hides."""
+    name = "concealed_mode_runup"
+    f0, zeta = (built(name).scenario.parameters[k] for k in ("freq_hz", "damping_ratio"))
+    assert abs(band_excess_db(name, "GB_Y", f0, zeta * f0)) < 1.0
+    rec, cf = built(name).recording, built(name, True).recording
+    fs = rec["GB_Y"].fs
+    f, tt, z = signal.stft(rec["GB_Y"].values, fs, nperseg=1024, noverlap=512)
+    _, _, zc = signal.stft(cf["GB_Y"].values, fs, nperseg=1024, noverlap=512)
+    t, theta = tacho_angle(rec, 20)
+    inside = (tt > t[0] + 0.1) & (tt < t[-1] - 0.1)
+    f_mesh = 85 * np.gradient(np.interp(tt, t, theta), tt)
+    band = np.abs(f - f0) <= zeta * f0
+    far = inside & (np.abs(f_mesh - f0) > 100.0)
+    ratio_db = 10 * np.log10(
+        np.mean(np.abs(z[band]) ** 2, axis=0) / np.mean(np.abs(zc[band]) ** 2, axis=0)
+    )
+    assert far.sum() >= 0.5 * inside.sum()
+    assert np.median(ratio_db[far]) > 6, np.round(ratio_db[far], 1)
+
+
 def test_wheelset_flex_is_strongest_at_the_axle_box() -> None:
     """The wheelset modes add the most vibration where the wheelset is: the power they add in
     300-400 Hz (PSD of the recording minus the rigid-wheelset counterfactual) is largest at the

@@ -220,6 +220,16 @@ MODE_830 = Mode(
     gain_contact=1 / 6000,
     shape={"GB_Z": 0.8, "GB_Y": 0.6, "AB_Z": 0.1},
 )
+# seed 003's modal test: mode 6 at 1432.20 Hz, zeta 0.015 (1000 N*m); the housing FE the analyst starts from
+# lacks it. A housing mode with its node at the bearing seats: the wheel-rail force reaches it through the
+# axle box and the suspension, the mesh force hardly (no mesh drive, so the mesh sweep does not ring it)
+MODE_1432 = Mode(
+    "housing-1432",
+    1432.2,
+    0.015,
+    gain_contact=1 / 7500,
+    shape={"GB_Z": 0.5, "GB_Y": 1.0, "AB_Z": 0.05},
+)
 CONTACT_LOSS_MM = 0.037
 # the rig: no rail, no wheel-rail contact excitation; the mesh-coupled mode follows the mesh stiffness
 RIG = replace(
@@ -297,6 +307,27 @@ def _scenarios() -> dict[str, Scenario]:
         torque=line_torque,
         channels=("GB_Z", "GB_Y", "AB_Z", "SPEED"),
         seed=3,
+    )
+    # an unknown, lightly damped housing mode under the mesh sweep of a run-up, excited by the rail only
+    s["concealed_mode_runup"] = Scenario(
+        name="concealed_mode_runup",
+        title="Traction 150->215 km/h: an unmodelled 1432 Hz housing mode under the mesh sweep",
+        physics=replace(LINE, modes=(*HOUSING, MODE_1432)),
+        profile=_line([(0, 150), (8, 215)], (("traction", 0.0, 8.0),), wander=0.0),
+        sensors=_FS_SHORT,
+        raw_format="uff",
+        physics_term="structural_mode",
+        parameters={"freq_hz": MODE_1432.freq_hz, "damping_ratio": MODE_1432.damping_ratio},
+        concealment="A lightly damped (zeta 0.015, half-power band 43 Hz) housing mode at 1432.2 Hz (seed 003's "
+        "modal test, mode 6), excited by the rail irregularity only. The run-up sweeps the mesh "
+        "fundamental from 1311 to 1880 Hz, right across it: in the whole-record spectrum the smeared "
+        "mesh line forms a plateau over that band and the mode is no peak of its own; the speed x "
+        "frequency map shows it at one frequency in every speed bin, where the model has only broadband.",
+        counterfactual=lambda p: replace(p, modes=HOUSING),
+        config=_base_config(pulses=20, mesh_harmonics=[1]),
+        concealed_hz=(MODE_1432.freq_hz,),
+        torque=line_torque,
+        seed=11,
     )
     # pinion eccentricity: mesh sidebands at +-k f_pinion, smeared by a fast run-up
     s["concealed_eccentricity"] = Scenario(
