@@ -77,6 +77,44 @@ def test_ingest_channel_name_clash_names_both_files(tmp_path: Path, capsys: pyte
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.mcap", "b.mcap"]  # no half file, no temp
 
 
+def test_ingest_config_gives_the_channels_their_roles(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A vendor file says a tacho is a voltage (role 'other'); the config's [channels] table says it is the
+    tacho: stored with that role, so a verb without --config finds it by its role."""
+    from vibkit.config import ModelConfig
+    from vibkit.dsp.speed import speed_reference
+    from vibkit.io import uff
+
+    rng = np.random.default_rng(0)
+    fs, n = 2048.0, 4096
+    t = np.arange(n) / fs
+    chans = (Channel("ACC", rng.normal(size=n), fs, "m/s^2", "acceleration"),
+             Channel("KEY", np.where(np.sin(2 * np.pi * 20.0 * t) > 0, 5.0, 0.0), fs, "V", "other"),
+             Channel("SG", rng.normal(size=n), fs, "MPa", "stress"))
+    src = uff.write(Recording(chans, {"test": "roles"}), tmp_path / "r.uff")
+    cfg = tmp_path / "m.toml"
+    cfg.write_text('[channels]\ntacho = "KEY"\ntacho_pulses_per_rev = 1\nresponse = ["ACC"]\nstress = ["SG"]\n')
+    out = tmp_path / "r.mcap"
+    assert main(["ingest", str(src), "-o", str(out)]) == 0
+    assert load(out)["KEY"].role == "other"
+    out2 = tmp_path / "r2.mcap"
+    assert main(["ingest", str(src), "-o", str(out2), "--config", str(cfg)]) == 0
+    rec = load(out2)
+    assert [(c.name, c.role) for c in rec] == [("ACC", "acceleration"), ("KEY", "tacho"), ("SG", "stress")]
+    assert rec["KEY"].metadata["pulses_per_rev"] == 1
+    ref = speed_reference(rec, ModelConfig())  # no [channels]: the tacho is found by its role
+    assert ref.source == "tacho" and np.median(ref.wheel_hz_at(t[t < 1.9])) == pytest.approx(20.0, rel=1e-3)
+    capsys.readouterr()
+    # a channel the config names but the file lacks, or one whose unit contradicts its part: one line, no file
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[channels]\ntorque = "TQ"\n')
+    assert main(["ingest", str(src), "-o", str(tmp_path / "x.mcap"), "--config", str(bad)]) == 2
+    assert f"{bad}: [channels] torque names channel 'TQ', which the source(s) lack; they hold ACC, KEY, SG" in _err(capsys)
+    bad.write_text('[channels]\nspeed = "ACC"\n')
+    assert main(["ingest", str(src), "-o", str(tmp_path / "x.mcap"), "--config", str(bad)]) == 2
+    assert "[channels] speed names channel 'ACC', whose unit 'm/s^2' makes it a acceleration channel" in _err(capsys)
+    assert not (tmp_path / "x.mcap").exists()
+
+
 def test_ingest_interrupted_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     src = _mcap(tmp_path / "src.mcap", n=20_000)

@@ -122,6 +122,15 @@ class ChannelMap:
         if not (0.0 <= self.speed_delay_s < 60.0):
             raise ConfigError(f"[channels] speed_delay_s={self.speed_delay_s!r} must be in [0, 60) s")
 
+    def roles(self) -> dict[str, tuple[str, str]]:
+        """Channel name -> (the [channels] key that names it, the role it plays): tacho, speed, torque, stress.
+
+        A ``stress`` channel measured in strain keeps the role ``strain`` (the caller checks the unit).
+        """
+        out = {name: (key, key) for key in ("tacho", "speed", "torque") if (name := getattr(self, key))}
+        out.update({name: ("stress", "stress") for name in self.stress})
+        return out
+
 
 @dataclass(frozen=True, slots=True)
 class ModeSpec:

@@ -8,6 +8,7 @@ import json
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
+from ..config import ModelConfig, load_config
 from ..errors import ParameterError
 from ..io import detect_format, file_sha256, load, loader
 from ..io.atomic import check_output
@@ -29,6 +30,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_force(p)
     p.add_argument("--attach", action="store_true", help="store each source file as an MCAP attachment")
     p.add_argument("--fs", type=float, metavar="HZ", help="sample rate for sources that do not state one (csv, ...)")
+    p.add_argument("--config", metavar="M.toml",
+                   help="model config whose [channels] table names the tacho, speed, torque and stress channels: "
+                        "they are stored with those roles (vendor files give roles only by unit; a tacho in V "
+                        "would be 'other')")
     p.add_argument("--block-s", type=float, default=1.0, metavar="S", help="samples per message, in s (default 1)")
     p.add_argument("--compression", default="auto", choices=("auto", "none", "lz4", "zstd"),
                    help="chunk compression (default auto, per channel by a trial on its first chunk: zstd if it "
@@ -54,6 +59,26 @@ def open_source(path: Path, fmt: str, fs: float | None) -> Iterator[RecordingStr
     pieces = [(ch, k) for ch in rec.channels for k in range(0, ch.n_samples, _piece(ch))]
     yield RecordingStream(rec.metadata, templates, ((ch.name, ch.data[k:k + _piece(ch)]) for ch, k in pieces),
                           len(pieces))
+
+
+def with_config_role(ch: Channel, config: ModelConfig) -> Channel:
+    """`ch` with the role the config's [channels] table gives it (ChannelMap.roles), else unchanged.
+
+    A tacho also gets the config's ``tacho_pulses_per_rev`` (when the config gives it) as its
+    ``pulses_per_rev`` metadata, which is what a verb without --config reads.
+    """
+    roles = config.channels.roles()
+    if ch.name not in roles:
+        return ch
+    key, role = roles[ch.name]
+    if role == "stress" and ch.role == "strain":
+        return ch  # a strain gauge named as the stress channel stays a strain channel
+    if role in ("stress", "speed", "torque") and ch.role not in (role, "other"):
+        raise ParameterError(f"{config.source}: [channels] {key} names channel {ch.name!r}, whose unit {ch.unit!r} "
+                             f"makes it a {ch.role} channel, not {role}")
+    if role == "tacho" and "channels.tacho_pulses_per_rev" in config.given_keys:
+        return ch.replace(role=role, metadata={**ch.metadata, "pulses_per_rev": int(config.channels.tacho_pulses_per_rev)})
+    return ch.replace(role=role)
 
 
 def _piece(ch: Channel) -> int:
@@ -87,7 +112,9 @@ def run(args: argparse.Namespace) -> int:
     for i, s in enumerate(sources):
         if s in sources[:i]:
             raise ParameterError(f"{s}: source given twice")
-    check_output(out, overwrite=args.force, sources=tuple(sources))
+    config = load_config(args.config) if args.config else None
+    cfg_roles = config.channels.roles() if config is not None else {}
+    check_output(out, overwrite=args.force, sources=(*sources, *([Path(args.config)] if args.config else [])))
     owner: dict[str, Path] = {}
     metas: list[tuple[Path, Mapping[str, object]]] = []
     writer: McapRecordingWriter | None = None
@@ -106,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
                                                  sources=tuple(sources))
                 metas.append((src, stream.metadata))
                 for ch in stream.channels:
-                    writer.add_channel_like(ch)
+                    writer.add_channel_like(with_config_role(ch, config) if config is not None else ch)
                 for name, samples in progress(stream.blocks, total=stream.n_blocks, desc=src.name, unit="block"):
                     writer.write_block(name, samples)
                     n_bytes += samples.nbytes
@@ -116,6 +143,11 @@ def run(args: argparse.Namespace) -> int:
                 writer.attach(src)
         if writer is None:  # pragma: no cover - argparse requires one SRC
             raise ParameterError("no source file given")
+        missing = [(key, name) for name, (key, _role) in cfg_roles.items() if name not in owner]
+        if missing:
+            key, name = missing[0]
+            raise ParameterError(f"{config.source}: [channels] {key} names channel {name!r}, which the source(s) lack; "
+                                 f"they hold {', '.join(sorted(owner))}")
         # log times count from the first source's start_time (kept); other keys are merged
         merged = merge_metadata(metas)
         writer.update_metadata(**{k: v for k, v in merged.items() if k != "start_time"})
