@@ -16,6 +16,7 @@ concealed_mode_runup is a structural_mode found without a reference.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from pathlib import Path
 
@@ -49,6 +50,13 @@ def _case(names: list[str]):
     cfg = load_config(REC / f"{names[0]}.toml")
     truth = json.loads((REC / f"{names[0]}.truth.json").read_text())
     return recs, cfg, truth
+
+
+@functools.cache
+def _diagnosis(names: tuple[str, ...]):
+    """diagnose of the recording(s) with their starting config (shared by the tests of one case)."""
+    recs, cfg, truth = _case(list(names))
+    return diagnose(recs, cfg), truth
 
 
 def _check(physics: str, p: dict, truth: dict) -> None:
@@ -85,8 +93,7 @@ CASES = [
 
 @pytest.mark.parametrize("names", CASES)
 def test_concealed_physics_is_the_first_finding(names) -> None:
-    recs, cfg, truth = _case(names)
-    res = diagnose(recs, cfg)
+    res, truth = _diagnosis(tuple(names))
     assert res.findings, "nothing found"
     first = res.findings[0]
     assert first.physics == truth["physics"], first.evidence
@@ -102,8 +109,7 @@ def test_concealed_physics_is_the_first_finding(names) -> None:
 
 @pytest.mark.parametrize("name", ["control_cruise", "control_runup"])
 def test_controls_give_no_finding(name) -> None:
-    recs, cfg, _ = _case([name])
-    res = diagnose(recs, cfg)
+    res, _ = _diagnosis((name,))
     assert res.findings == (), [f.evidence for f in res.findings]
 
 
@@ -111,8 +117,7 @@ def test_mode_inside_the_models_broadband_error_gives_no_false_finding_without_a
     """concealed_mode without its reference run: the mode cannot be told from the model's broadband error,
     and nothing else may be named in its place (with control_cruise as the reference it is found:
     test_compare_transfer.py)."""
-    recs, cfg, _ = _case(["concealed_mode"])
-    res = diagnose(recs, cfg)
+    res, _ = _diagnosis(("concealed_mode",))
     assert res.findings == (), [f.evidence for f in res.findings]
     assert res.misfit_after < res.misfit_before  # the level refit still runs
 
@@ -127,7 +132,7 @@ def _scaled(rec, factor: float):
                                   "concealed_mode_runup"])
 def test_gains_x2_and_radius_error_give_no_false_finding(name) -> None:
     recs, cfg, truth = _case([name])
-    base = [f.physics for f in diagnose(recs, cfg).findings]
+    base = [f.physics for f in _diagnosis((name,))[0].findings]
     wrong_r = cfg.replace(drivetrain=dataclasses.replace(cfg.drivetrain, wheel_radius_m=cfg.drivetrain.wheel_radius_m * 1.005))
     res = diagnose([_scaled(r, 2.0) for r in recs], wrong_r)
     got = [f.physics for f in res.findings]

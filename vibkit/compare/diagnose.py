@@ -3,10 +3,12 @@
 Loop (docs/diagnose.md): compare every recording with the model driven by its own speed; locate the
 mismatch components; for the strongest component that has candidates, fit each candidate physics
 and keep the one that lowers the misfit most (the others are named in the evidence as ruled out);
-a term is accepted only when the misfit falls and the component's ridge is no longer significant
-or has lost at least half its evidence. Stop when no significant component with a candidate
-remains, after `max_terms` terms, or when the simulation budget is spent. Last, the levels of every
-term (line amplitudes, mode participation per channel) are refitted (vibkit.compare.calibrate).
+a term is accepted only when it explains its component (the misfit over the component's own cells
+falls by at least a quarter) and the whole misfit falls by 2 % (by any amount when the term takes
+3/4 of the component's own misfit away, or for torque_dependent_stiffness). Stop when no
+significant component with a candidate remains, after `max_terms` terms, or when the simulation
+budget is spent. Last, the levels of every term (line amplitudes, mode participation per channel)
+are refitted (vibkit.compare.calibrate).
 """
 
 from __future__ import annotations

@@ -420,19 +420,23 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         if mis2 <= best[3]:
             best = (cfg2, par2, cmp2, mis2)
         cfg, par, cmps, mis = best
-        if comp.width_hz == 0 or set(comp.channels) <= {t.channel for t in config.transfer}:
+        from .diagnose import local_misfit
+
+        loc0 = local_misfit(comp, before)
+        coupled_fits = local_misfit(comp, cmps) <= 0.75 * loc0 and mis < float(np.mean([c.misfit for c in before]))
+        column = comp.width_hz == 0 and cand.rank == 0 and not coupled_fits
+        if column or set(comp.channels) <= {t.channel for t in config.transfer}:
             # the mode may be a housing mode the rail excites and the mesh hardly does (a mesh-driven one rings
             # where a run-up's mesh sweeps through it): the same resonance driven by the wheel-rail force alone
             # ([[modes]] drive = "contact"); the variant that explains the component's own cells (local misfit at
-            # most 3/4), else the lower misfit, is the candidate's fit. For a broad hump only where the rail paths
-            # were calibrated on a reference run: otherwise the model's rail-driven broadband is 10-30 dB off, and
-            # a contact-driven hump fills that anywhere (on the controls it lowered the misfit by 8-11 % with
-            # nothing missing); a column stands out of the broadband by itself
-            from .diagnose import local_misfit
-
+            # most 3/4), else the lower misfit, is the candidate's fit. For a column when the mode is the naming
+            # rule's first hypothesis and the mesh-coupled mode does not fit it (the variant costs 3-4
+            # simulations); for a broad hump only where the rail paths were calibrated on a reference run:
+            # otherwise the model's rail-driven broadband is 10-30 dB off, and a contact-driven hump fills that
+            # anywhere (on the controls it lowered the misfit by 8-11 % with nothing missing), while a column
+            # stands out of the broadband by itself
             alt = _contact_driven(config, cand, mode, comp, before, run)
             n_sims += alt[4]
-            loc0 = local_misfit(comp, before)
             explains = [local_misfit(comp, c) <= 0.75 * loc0 for c in (cmps, alt[2])]
             if (explains[1] and not explains[0]) or (explains[1] == explains[0] and alt[3] < mis):
                 cfg, par, cmps, mis = alt[:4]
