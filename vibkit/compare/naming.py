@@ -500,8 +500,8 @@ def _separable(comp: MismatchComponent, comparisons: Sequence[Comparison]) -> bo
 def known_mode_at(config: ModelConfig, freq_hz: float, comparisons: Sequence[Comparison], *,
                   damping_ratio: float = 0.0) -> ModeSpec | None:
     """The config's mode nearest `freq_hz` if `freq_hz` lies within its half-power bandwidth (``2 zeta f``, at
-    least 2 bins, at most the 6 % of a near mode) of it, or if it lies within the bandwidth of a resonance
-    at `freq_hz` of damping `damping_ratio` (a broad fitted mode that covers a known one).
+    least 2 bins, at most the 6 % of a near mode) of it, or if it lies inside the half-power band
+    ``freq_hz (1 +- damping_ratio)`` of a resonance at `freq_hz` (a broad fitted mode that covers a known one).
 
     An excess there is a level or damping mismatch of that mode, and a new mode fitted there duplicates
     it (two resonances whose bands overlap that much cannot be told apart by their spectrum). With a
@@ -513,7 +513,7 @@ def known_mode_at(config: ModelConfig, freq_hz: float, comparisons: Sequence[Com
     def inside(m: ModeSpec) -> bool:
         d = abs(m.freq_hz - freq_hz)
         return (_near_mode(m, freq_hz) and d <= max(2.0 * m.damping_ratio * m.freq_hz, 2.0 * df)) or (
-            d <= 2.0 * damping_ratio * freq_hz)
+            d <= damping_ratio * freq_hz)
 
     near = [m for m in modes if inside(m)]
     return min(near, key=lambda m: abs(m.freq_hz - freq_hz)) if near else None
