@@ -111,7 +111,10 @@ def test_ingest_config_gives_the_channels_their_roles(tmp_path: Path, capsys: py
     assert f"{bad}: [channels] torque names channel 'TQ', which the source(s) lack; they hold ACC, KEY, SG" in _err(capsys)
     bad.write_text('[channels]\nspeed = "ACC"\n')
     assert main(["ingest", str(src), "-o", str(tmp_path / "x.mcap"), "--config", str(bad)]) == 2
-    assert "[channels] speed names channel 'ACC', whose unit 'm/s^2' makes it a acceleration channel" in _err(capsys)
+    assert "[channels] speed names channel 'ACC' (m/s^2), which the source gives the role 'acceleration', not 'speed'" in _err(capsys)
+    bad.write_text('[channels]\ntacho = "ACC"\n')
+    assert main(["ingest", str(src), "-o", str(tmp_path / "x.mcap"), "--config", str(bad)]) == 2
+    assert "[channels] tacho names channel 'ACC'" in _err(capsys)
     assert not (tmp_path / "x.mcap").exists()
 
 

@@ -73,9 +73,9 @@ def with_config_role(ch: Channel, config: ModelConfig) -> Channel:
     key, role = roles[ch.name]
     if role == "stress" and ch.role == "strain":
         return ch  # a strain gauge named as the stress channel stays a strain channel
-    if role in ("stress", "speed", "torque") and ch.role not in (role, "other"):
-        raise ParameterError(f"{config.source}: [channels] {key} names channel {ch.name!r}, whose unit {ch.unit!r} "
-                             f"makes it a {ch.role} channel, not {role}")
+    if ch.role not in (role, "other"):
+        raise ParameterError(f"{config.source}: [channels] {key} names channel {ch.name!r} ({ch.unit}), which the "
+                             f"source gives the role {ch.role!r}, not {role!r}")
     if role == "tacho" and "channels.tacho_pulses_per_rev" in config.given_keys:
         return ch.replace(role=role, metadata={**ch.metadata, "pulses_per_rev": int(config.channels.tacho_pulses_per_rev)})
     return ch.replace(role=role)
