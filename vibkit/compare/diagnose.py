@@ -39,6 +39,7 @@ __all__ = ["DiagnosisResult", "Finding", "check_recordings", "diagnose", "local_
 
 log = logging.getLogger(__name__)
 
+LOCAL_DROP = 0.75  # a term explains its component when the component's own misfit falls to at most this fraction
 EXPLAINED = 0.75  # a term that takes 3/4 of its component's own misfit away needs no 2 % drop of the whole misfit
 
 
@@ -267,7 +268,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
                 return min_improvement
 
             good = [r for r in results
-                    if local_misfit(comp, r.comparisons) <= 0.75 * loc0 and r.misfit < mis * (1 - gain_needed(r))]
+                    if local_misfit(comp, r.comparisons) <= LOCAL_DROP * loc0 and r.misfit < mis * (1 - gain_needed(r))]
             if good:
                 # the rule's first (most specific) candidate wins unless another fits >10 % better
                 lowest = min(r.misfit for r in good)

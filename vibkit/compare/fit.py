@@ -30,7 +30,7 @@ from scipy import optimize
 from ..config import Eccentricity, ModelConfig, ModeSpec
 from ..errors import ParameterError
 from .mismatch import HUMP_MAX_MODEL_OVER_DB, MismatchComponent
-from .naming import Candidate, known_mode_at
+from .naming import Candidate, known_mode_at, model_wheelset_modes
 from .overlay import Comparison
 
 __all__ = ["FitResult", "apply_term", "fit_mode_shape"]
@@ -420,10 +420,10 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         if mis2 <= best[3]:
             best = (cfg2, par2, cmp2, mis2)
         cfg, par, cmps, mis = best
-        from .diagnose import local_misfit
+        from .diagnose import LOCAL_DROP, local_misfit
 
         loc0 = local_misfit(comp, before)
-        coupled_fits = local_misfit(comp, cmps) <= 0.75 * loc0 and mis < float(np.mean([c.misfit for c in before]))
+        coupled_fits = local_misfit(comp, cmps) <= LOCAL_DROP * loc0 and mis < float(np.mean([c.misfit for c in before]))
         column = comp.width_hz == 0 and cand.rank == 0 and not coupled_fits
         if column or set(comp.channels) <= {t.channel for t in config.transfer}:
             # the mode may be a housing mode the rail excites and the mesh hardly does (a mesh-driven one rings
@@ -437,7 +437,7 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
             # stands out of the broadband by itself
             alt = _contact_driven(config, cand, mode, comp, before, run)
             n_sims += alt[4]
-            explains = [local_misfit(comp, c) <= 0.75 * loc0 for c in (cmps, alt[2])]
+            explains = [local_misfit(comp, c) <= LOCAL_DROP * loc0 for c in (cmps, alt[2])]
             if (explains[1] and not explains[0]) or (explains[1] == explains[0] and alt[3] < mis):
                 cfg, par, cmps, mis = alt[:4]
         known = None if cand.parameters.get("replaces") else known_mode_at(
@@ -556,13 +556,7 @@ def _contact_driven(config: ModelConfig, cand: Candidate, mode: tuple[float, flo
 
 def _wheelset_modes(config: ModelConfig) -> list[dict[str, Any]]:
     """The model's wheelset bending modes as ``[model] wheelset_modes`` tables (seed 000 FE by default)."""
-    try:
-        from ..model.params import model_params
-
-        modes = model_params(config.with_structure(wheelset_flexible=True)).wheelset_modes
-        return [{f.name: getattr(m, f.name) for f in dataclasses.fields(m)} for m in modes]
-    except (ImportError, AttributeError, KeyError, TypeError):
-        return []
+    return [{f.name: getattr(m, f.name) for f in dataclasses.fields(m)} for m in model_wheelset_modes(config)]
 
 
 def _at(comp: MismatchComponent, freq_hz: float) -> MismatchComponent:

@@ -39,6 +39,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -74,21 +75,21 @@ class Candidate:
 
 def wheelset_mode_hz(config: ModelConfig) -> tuple[float, ...]:
     """Wheelset bending frequencies the model would add with ``wheelset_flexible`` (seed 000: 338, 381, 591 Hz)."""
-    return tuple(m.freq_hz for m in _wheelset_modes(config))
+    return tuple(float(m.freq_hz) for m in model_wheelset_modes(config)) or (338.0, 381.0, 591.0)
 
 
-def _wheelset_modes(config: ModelConfig) -> tuple[ModeSpec, ...]:
-    """The wheelset bending modes of the model's parameters as ModeSpec (frequency and damping; seed 000 FE)."""
+def model_wheelset_modes(config: ModelConfig) -> tuple[Any, ...]:
+    """The model's wheelset bending modes (``vibkit.model.params.WheelsetMode``) with `config`'s parameters.
+
+    Empty when the model's parameters cannot be read (then seed 000's FE frequencies stand in where only
+    frequencies are needed).
+    """
     try:
-        from ..model import params as _mp
+        from ..model.params import model_params
 
-        mp = _mp.model_params(config)
-        modes = getattr(mp, "wheelset_modes", None)
-        if modes:
-            return tuple(ModeSpec(str(m.name), float(m.freq_hz), float(m.damping_ratio)) for m in modes)
-    except (ImportError, AttributeError, KeyError, VibkitError):  # no model params: seed 000's FE modes
-        pass
-    return tuple(ModeSpec(f"wheelset-{i + 1}", f, 0.05) for i, f in enumerate((338.0, 381.0, 591.0)))
+        return tuple(model_params(config.with_structure(wheelset_flexible=True)).wheelset_modes or ())
+    except (ImportError, AttributeError, KeyError, TypeError, VibkitError):
+        return ()
 
 
 def order_scale(comparisons: Sequence[Comparison], *, max_rel: float = 0.01) -> float:
@@ -508,7 +509,8 @@ def known_mode_at(config: ModelConfig, freq_hz: float, comparisons: Sequence[Com
     flexible wheelset its bending modes are modes of the model too.
     """
     df = _df(comparisons)
-    modes = (*config.modes, *(_wheelset_modes(config) if config.structure.wheelset_flexible else ()))
+    bending = model_wheelset_modes(config) if config.structure.wheelset_flexible else ()
+    modes = (*config.modes, *(ModeSpec(str(m.name), float(m.freq_hz), float(m.damping_ratio)) for m in bending))
 
     def inside(m: ModeSpec) -> bool:
         d = abs(m.freq_hz - freq_hz)
