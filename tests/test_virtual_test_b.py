@@ -16,10 +16,10 @@ import importlib.util
 import json
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
+import tomllib
 
 from vibkit.config import parse_config
 from vibkit.io import load
@@ -201,4 +201,4 @@ def test_make_list_prints_every_case():
     out = subprocess.run([sys.executable, str(PKG / "make.py"), "--list"], capture_output=True, text=True,
                          check=True, cwd=ROOT).stdout.splitlines()
     assert [line.split()[0] for line in out] == [c.case_id for c in vtb.CASES]
-    assert all(line.split()[1] == c.physics for line, c in zip(out, vtb.CASES))
+    assert all(line.split()[1] == c.physics for line, c in zip(out, vtb.CASES, strict=False))

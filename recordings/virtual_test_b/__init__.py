@@ -15,9 +15,10 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-import tomllib
 from collections.abc import Iterable
 from pathlib import Path
+
+import tomllib
 
 from .cases import Case, all_cases, run_specs, without_effect
 from .physics import Signals, Spec, _rng, mode_frequency, synthesise

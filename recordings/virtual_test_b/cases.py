@@ -46,8 +46,8 @@ WHEELSET_B = (
     Mode("wheelset_bending_2", 418.0, 0.022, "wheelset"),
     Mode("wheelset_bending_3", 566.0, 0.02, "wheelset"),
 )
-RIG_A = tuple(m for m in MODES_A if m.kind != "suspension") + (Mode("bench_1", 17.5, 0.05, "bench"),)
-RIG_B = tuple(m for m in MODES_B if m.kind != "suspension") + (Mode("bench_1", 52.0, 0.04, "bench"),)
+RIG_A = (*tuple(m for m in MODES_A if m.kind != "suspension"), Mode("bench_1", 17.5, 0.05, "bench"))
+RIG_B = (*tuple(m for m in MODES_B if m.kind != "suspension"), Mode("bench_1", 52.0, 0.04, "bench"))
 
 S_STD = (Sensor("GB_Z", "gb_v"), Sensor("GB_Y", "gb_l", direction="+y"), Sensor("AB_Z", "axlebox"))
 
@@ -203,7 +203,7 @@ def all_cases() -> tuple[Case, ...]:
         Spec(_gear("A", 0.43), 5120.0, 8.0,
              _rig([(-5, 800.0), (0.3, 800.0), (3.0, 1800.0), (4.6, 1800.0), (7.7, 3000.0), (60, 3000.0)], 700.0),
              (Sensor("GB_V", "gb_v"), Sensor("GB_L", "gb_l", direction="+y")),
-             RIG_A + (Mode("bench_2", 45.0, 0.035, "bench", scale=0.3),),
+             (*RIG_A, Mode("bench_2", 45.0, 0.035, "bench", scale=0.3)),
              Excitation(mesh_um=MESH, pinion_n=PINION),
              seed=1505, tacho=("TACHO", 30), torque=("TORQUE", 512.0)),
         concealment="the pinion 1x line sweeps through it only briefly; at 45 Hz the acceleration is tens of dB "
@@ -217,7 +217,7 @@ def all_cases() -> tuple[Case, ...]:
         "structural_mode", {"freq_hz": 2060.0}, {"freq_hz": 51.5},
         Spec(_gear("A", 0.44), 12800.0, 8.0, _line(_ramp(190.0, 290.0, 8.0), 1500.0),
              _named(("GBX_ACC_V", "GBX_ACC_L", "AXLEBOX_L_Z")),
-             MODES_A + (Mode("housing_x", 2060.0, 0.03, "housing", scale=0.6),),
+             (*MODES_A, Mode("housing_x", 2060.0, 0.03, "housing", scale=0.6)),
              Excitation(mesh_um=MESH, pinion_n=PINION, polygon_mm={20: 0.01}, rail_um=0.8),
              seed=1606, tacho=("TACHO", 90)),
         concealment="it lies inside the 1630-2500 Hz band the mesh line smears over, between the known "

@@ -79,7 +79,7 @@ def order_track(x: np.ndarray, fs: float, tacho: np.ndarray, ppr: int, order: fl
     t_rev = np.interp(revs, er, et)
     n_blk = len(y) // (block_revs * spr)
     w = np.hanning(block_revs * spr)
-    k = int(round(order * block_revs))
+    k = round(order * block_revs)
     freq, amp = [], []
     for b in range(n_blk):
         s = slice(b * block_revs * spr, (b + 1) * block_revs * spr)
@@ -118,7 +118,7 @@ def effect_orders(case) -> list[float]:
 def resonance_from_mesh_track(sig, spec, lo: float, hi: float) -> float:
     """Frequency (Hz) where the mesh-order amplitude peaks while the mesh sweeps lo..hi (largest channel)."""
     best, f_best = -1.0, float("nan")
-    for name, x in sig.accel.items():
+    for _name, x in sig.accel.items():
         f, a = order_track(x, spec.fs, sig.tacho, spec.tacho[1], float(spec.gear.gear_teeth), block_revs=4)
         sel = (f >= lo) & (f <= hi)
         if not np.any(sel):
@@ -137,7 +137,7 @@ def presence_db(case, on, off) -> float:
     over the effect's lines, the largest over channels (and runs)."""
     p = case.physics
     gains = []
-    for (_, spec, s1), (_, _, s0) in zip(on, off):
+    for (_, spec, s1), (_, _, s0) in zip(on, off, strict=False):
         orders = effect_orders(case)
         if orders:
             per_order = []
@@ -187,7 +187,7 @@ def new_prominent_peaks(case, on, off, *, k: int = 6, min_prominence_db: float =
     plain averaged spectrum that the counterfactual's 2k most prominent peaks do not have (within
     1.5 % or 3 bins)."""
     out = []
-    for (fname, spec, s1), (_, _, s0) in zip(on, off):
+    for (fname, spec, s1), (_, _, s0) in zip(on, off, strict=False):
         for name in s1.accel:
             f, p1 = averaged_spectrum(s1.accel[name], spec.fs)
             _, p0 = averaged_spectrum(s0.accel[name], spec.fs)

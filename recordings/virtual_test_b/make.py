@@ -9,7 +9,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import virtual_test_b as vtb  # noqa: E402
+import virtual_test_b as vtb
 
 
 def main(argv: list[str] | None = None) -> int:

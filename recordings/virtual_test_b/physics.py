@@ -203,7 +203,7 @@ class Kinematics:
 
 def kinematics(spec: Spec, rng: np.random.Generator) -> Kinematics:
     fs = 2.0 * spec.fs
-    n = int(round((PRE_S + spec.duration_s + POST_S) * fs))
+    n = round((PRE_S + spec.duration_s + POST_S) * fs)
     t = np.arange(n) / fs - PRE_S
     kt, kv = np.array(spec.profile.knots).T
     val = np.interp(t, kt, kv)
@@ -420,7 +420,6 @@ def _range(peak: float) -> float:
 
 
 def synthesise(spec: Spec) -> Signals:
-    rng_sensor = _rng(spec.seed, "sensor")
     rng_noise = _rng(spec.seed, "noise")
     rng_tacho = _rng(spec.seed, "tacho")
     if not spec.gains:
@@ -434,7 +433,7 @@ def synthesise(spec: Spec) -> Signals:
     spectra = {p: np.fft.rfft(f) for p, f in forces.items()}
     keep = (k.t >= 0.0) & (k.t < spec.duration_s)
     i0 = int(np.argmax(keep))
-    n_out = int(round(spec.duration_s * spec.fs))
+    n_out = round(spec.duration_s * spec.fs)
     torque_mean = float(np.mean(np.abs(k.torque[keep])))
     f_mount = 0.85 * k.fs / 2.0
     aa = signal.ellip(8, 0.1, 90, 0.45 * spec.fs / (k.fs / 2.0), output="sos")
@@ -472,13 +471,13 @@ def synthesise(spec: Spec) -> Signals:
     speed = None
     if spec.speed:
         _, fs_v, delay, quantum = spec.speed
-        tv = np.arange(int(round(spec.duration_s * fs_v))) / fs_v
+        tv = np.arange(round(spec.duration_s * fs_v)) / fs_v
         sv = np.interp(tv - delay, k.t, k.v_kmh) + rng_tacho.normal(0.0, 0.05, tv.size)
         speed = (np.round(sv / quantum) * quantum).astype(np.float32)
     torque = None
     if spec.torque:
         _, fs_t = spec.torque
-        tt = np.arange(int(round(spec.duration_s * fs_t))) / fs_t
+        tt = np.arange(round(spec.duration_s * fs_t)) / fs_t
         torque = (np.interp(tt, k.t, k.torque) + rng_tacho.normal(0.0, 3.0, tt.size)).astype(np.float32)
     wheel_hz = k.f_w[i0: i0 + 2 * n_out: 2].copy()
     return Signals(spec.fs, accel, tacho, speed, torque, wheel_hz, torque_mean)
