@@ -90,7 +90,7 @@ def test_case_set_covers_the_vocabulary_and_two_drivetrains():
 
 
 def test_generation_is_deterministic(generated, tmp_path):
-    for cid in ("b09_mesh_third_harmonic", "b11_torque_stiffness"):
+    for cid in ("b05_bench_mode_45hz", "b11_torque_stiffness"):
         again = vtb.generate(tmp_path, only=[cid])[0]
         for f in sorted((generated / cid).iterdir()):
             assert (again / f.name).read_bytes() == f.read_bytes(), f"{cid}/{f.name} differs on a rerun"
@@ -202,3 +202,15 @@ def test_make_list_prints_every_case():
                          check=True, cwd=ROOT).stdout.splitlines()
     assert [line.split()[0] for line in out] == [c.case_id for c in vtb.CASES]
     assert all(line.split()[1] == c.physics for line, c in zip(out, vtb.CASES, strict=False))
+
+
+def test_make_only_writes_the_named_case(tmp_path):
+    subprocess.run([sys.executable, str(PKG / "make.py"), str(tmp_path), "--only", "b05_bench_mode_45hz"],
+                   capture_output=True, text=True, check=True, cwd=ROOT)
+    assert [p.name for p in tmp_path.iterdir()] == ["b05_bench_mode_45hz"]
+    assert (tmp_path / "b05_bench_mode_45hz" / "recording.uff").stat().st_size > 0
+    bad = subprocess.run([sys.executable, str(PKG / "make.py"), str(tmp_path), "--only", "b99_nothing"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and "b99_nothing" in bad.stderr
+    with pytest.raises(KeyError, match="b99_nothing"):
+        vtb.generate(tmp_path, only=["b99_nothing"])
