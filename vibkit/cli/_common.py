@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import json
 import math
+import re
 import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -149,6 +150,14 @@ def progress(it: Iterable[T], *, total: int | None = None, desc: str = "", unit:
     from tqdm import tqdm
 
     yield from tqdm(it, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
+
+
+def output_path(folder: str | Path, prefix: str, name: str, suffix: str) -> Path:
+    """``folder/<prefix><name><suffix>`` for a `name` that came from a file (a channel name): every
+    character that is not a letter, digit, ``-``, ``_``, ``.`` or ``+`` becomes ``_``, so the file
+    lands in `folder` whatever the name holds (``/``, ``..``, control characters)."""
+    stem = re.sub(r"[^\w.+-]", "_", f"{prefix}{name}", flags=re.ASCII).lstrip(".") or "_"
+    return Path(folder) / f"{stem}{suffix}"
 
 
 def save_figure(fig: Any, path: str | Path, *, force: bool = True) -> Path:

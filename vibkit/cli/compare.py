@@ -16,6 +16,7 @@ from ._common import (
     config_from,
     emit_json,
     open_recording,
+    output_path,
     references_from,
     save_figure,
 )
@@ -63,7 +64,7 @@ def write_figures(cmp: Any, out_dir: Path, *, force: bool) -> list[Path]:
         figs.plot_overlay_spectrum(cmp, channel=c.channel, ax=axes[0])
         figs.plot_residual_map(cmp, channel=c.channel, kind="frequency", ax=axes[1])
         figs.plot_residual_map(cmp, channel=c.channel, kind="order", ax=axes[2])
-        written.append(save_figure(fig, out_dir / f"compare_{c.channel}.png", force=force))
+        written.append(save_figure(fig, output_path(out_dir, "compare_", c.channel, ".png"), force=force))
     return written
 
 

@@ -10,10 +10,10 @@ from pathlib import Path
 
 from ..config import ModelConfig, load_config
 from ..errors import ParameterError
-from ..io import detect_format, file_sha256, load, loader
+from ..io import detect_format, file_sha256, load, loader, safe_names
 from ..io.atomic import check_output
 from ..io.store import McapRecordingWriter, RecordingStream
-from ..recording import Channel
+from ..recording import Channel, Recording
 from ._common import add_force, progress, reader_options
 
 FORMAT_CHOICES = ("auto", "sie", "uff", "rpc3", "edaq-csv", "csv", "wav", "tdms", "mdf", "mcap")
@@ -52,7 +52,9 @@ def open_source(path: Path, fmt: str, fs: float | None) -> Iterator[RecordingStr
             meta = dict(s.metadata)
             if fmt != "mcap":  # as io.load() records a vendor file
                 meta.update(source_file=path.name, source_sha256=file_sha256(path), source_format=fmt)
-            yield RecordingStream(meta, s.channels, s.blocks, s.n_blocks)
+            named = safe_names(Recording(s.channels), path)  # as io.load() names channels
+            rename = dict(zip((c.name for c in s.channels), named.names, strict=True))
+            yield RecordingStream(meta, named.channels, ((rename[n], b) for n, b in s.blocks), s.n_blocks)
         return
     rec = load(path, format=fmt, **options)
     templates = tuple(ch.replace(data=ch.data[:0]) for ch in rec.channels)

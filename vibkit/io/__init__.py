@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import re
+import warnings
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -16,7 +18,7 @@ from typing import Any
 from ..errors import FormatError, ParameterError, nearest
 from ..recording import Recording
 
-__all__ = ["FORMATS", "detect_format", "file_sha256", "load", "loader"]
+__all__ = ["FORMATS", "detect_format", "file_sha256", "load", "loader", "safe_name", "safe_names"]
 
 # --format name -> module (import is lazy so optional extras stay optional)
 FORMATS: dict[str, str] = {
@@ -78,6 +80,43 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def safe_name(name: str) -> str:
+    """`name` with what a file may not put into a channel name replaced by ``_``.
+
+    Control characters (a terminal escape, a newline that would split a one-line message) and
+    bidirectional overrides become ``_``; a path component ``..`` or ``.`` becomes ``_`` and a
+    leading ``/`` is dropped, so a name can never lead a figure or JSON written under it out of
+    its folder. Any other name, ``/`` inside it included (TDMS ``group/channel``), is kept.
+    """
+    out = _CONTROL.sub("_", name)
+    parts = re.split(r"([/\\])", out)
+    out = "".join("_" if p in ("..", ".") else p for p in parts).lstrip("/\\")
+    return out or "_"
+
+
+def safe_names(rec: Recording, path: Path) -> Recording:
+    """`rec` with every channel name passed through :func:`safe_name` (a warning names each change)."""
+    if all(safe_name(ch.name) == ch.name for ch in rec.channels):
+        return rec
+    taken = {ch.name for ch in rec.channels}
+    chans = []
+    for ch in rec.channels:
+        new = safe_name(ch.name)
+        if new != ch.name:
+            base, k = new, 2
+            while new in taken:
+                new, k = f"{base}_{k}", k + 1
+            taken.add(new)
+            warnings.warn(f"{path.name}: channel name {ch.name!r} holds control characters or path components; "
+                          f"read as {new!r}", UserWarning, stacklevel=3)
+            ch = ch.replace(name=new)
+        chans.append(ch)
+    return Recording(tuple(chans), rec.metadata)
+
+
 def load(path: str | Path, *, format: str = "auto", **options: Any) -> Recording:
     """Read any supported file into a :class:`Recording`.
 
@@ -90,6 +129,7 @@ def load(path: str | Path, *, format: str = "auto", **options: Any) -> Recording
     mod = loader(fmt)
     reader = getattr(mod, "read_edaq" if fmt == "edaq-csv" else "read")
     rec: Recording = reader(path, **options)
+    rec = safe_names(rec, path)
     if fmt != "mcap":
         rec = rec.with_metadata(source_file=path.name, source_sha256=file_sha256(path), source_format=fmt)
     return rec.with_metadata(opened_file=path.name)

@@ -10,9 +10,15 @@ two samples, and text or array signals, are not channels: they are listed in
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import io
 import json
+import logging
 import struct
+import sys
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +45,51 @@ def _asammdf():  # -> the asammdf module
     return asammdf
 
 
+@contextlib.contextmanager
+def _quiet_asammdf() -> Iterator[None]:
+    """Mute what asammdf says about a damaged file on its own: "Exception ignored in __del__"
+    tracebacks of a half-built object, ERROR log lines and block dumps printed on stdout (vibkit
+    reports the failure as one FormatError)."""
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: None
+    log = logging.getLogger("asammdf")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        sys.unraisablehook = hook
+        log.setLevel(level)
+
+
+# deflate (the DZ blocks of MDF 4.1+) expands at most about 1032-fold
+_MAX_DEFLATE_RATIO = 1032
+
+
+def _check_sizes(mdf: object, size: int, where: str) -> None:
+    """Each channel group's record count x record size fits in the data blocks the file holds.
+
+    Before asammdf allocates the samples: a cycle count damaged into 10**12 is an error, not a
+    terabyte. A raw block is bounded by the file's size, a deflate (DZ) block by 1032x its
+    compressed size.
+    """
+    for i, g in enumerate(getattr(mdf, "groups", [])):
+        cg = g.channel_group
+        record = int(getattr(cg, "samples_byte_nr", 0)) + int(getattr(cg, "invalidation_bytes_nr", 0))
+        claimed = int(getattr(cg, "cycles_nr", 0)) * record
+        if claimed <= size:
+            continue
+        held = 0
+        for b in getattr(g, "data_blocks", None) or []:
+            comp = int(getattr(b, "compressed_size", size))
+            orig = int(getattr(b, "original_size", comp))
+            held += min(orig, size if orig == comp else _MAX_DEFLATE_RATIO * comp)
+        if claimed > held:
+            raise FormatError(f"{where}: not a readable MDF file (channel group {i} claims {cg.cycles_nr} records of "
+                              f"{record} bytes, its data blocks hold at most {held} bytes: damaged)")
+
+
 def read(path: str | Path) -> Recording:
     """Read every uniformly sampled numeric signal of an MDF file.
 
@@ -62,15 +113,26 @@ def read(path: str | Path) -> Recording:
     asammdf = _asammdf()
     path = Path(path)
     where = str(path)
-    try:
-        mdf = asammdf.MDF(path)
-    except (ValueError, OSError, EOFError, KeyError, struct.error, asammdf.blocks.utils.MdfException) as exc:
-        raise FormatError(f"{where}: not a readable MDF file ({exc})") from None
-    try:
-        signals = list(mdf.iter_channels(skip_master=True))
-        start = mdf.start_time
-    finally:
-        mdf.close()
+    # what asammdf raises on a damaged file: OverflowError and IndexError for counts and offsets
+    # beyond what it checks, MdfException for inconsistent blocks
+    errors = (ValueError, OSError, EOFError, KeyError, IndexError, TypeError, OverflowError, ZeroDivisionError,
+              struct.error, asammdf.blocks.utils.MdfException)
+    failure = ""
+    with _quiet_asammdf():
+        try:
+            mdf = asammdf.MDF(path)
+            try:
+                _check_sizes(mdf, path.stat().st_size, where)
+                signals = list(mdf.iter_channels(skip_master=True))
+                start = mdf.start_time
+            finally:
+                mdf.close()
+        except errors as exc:
+            failure = f"{type(exc).__name__}: {exc}"[:300]
+        if failure:  # collect the half-built MDF object now, while its destructor's noise is muted
+            gc.collect()
+    if failure:
+        raise FormatError(f"{where}: not a readable MDF file ({failure})")
     counts: dict[str, int] = {}
     for s in signals:
         counts[s.name] = counts.get(s.name, 0) + 1
@@ -96,6 +158,8 @@ def read(path: str | Path) -> Recording:
             raise FormatError(f"{where}: signal {name!r} is not uniformly sampled (step {dt[k]:.6g} s at "
                               f"t={ts[k]:.6g} s vs median {med:.6g} s, {dev:.1%} > 1 %)")
         fs = 1.0 / med
+        if not np.isfinite(fs):
+            raise FormatError(f"{where}: signal {name!r} has a time step of {med!r} s (no finite sample rate)")
         if abs(fs - round(fs)) <= 1e-9 * fs:
             fs = float(round(fs))
         if samples.dtype.kind == "f":

@@ -97,9 +97,9 @@ def _int(
         return default
     try:
         value = int(float(header[key].strip()))
-    except ValueError:
+    except (ValueError, OverflowError):  # OverflowError: 'inf' or '1e999'
         raise FormatError(
-            f"{path}: RPC III header {key}={header[key]!r} is not an integer"
+            f"{path}: RPC III header {key}={header[key].strip()!r} is not an integer"
         ) from None
     if minimum is not None and value < minimum:
         raise FormatError(f"{path}: RPC III header {key}={value} must be >= {minimum}")

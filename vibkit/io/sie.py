@@ -28,6 +28,7 @@ from __future__ import annotations
 import ast
 import contextlib
 import copy
+import itertools
 import math
 import mmap
 import operator
@@ -302,6 +303,25 @@ def _visit(m: _Model, el: ET.Element, test: str | None, ch: str | None, dim: int
     # any other element (comments, vendor extensions) carries nothing vibkit reads
 
 
+# an SIE file nests test > channel > dimension > data > decoder loops a few levels deep; the
+# visitor, the decoder compiler and the evaluator recurse, so deeper input is refused up front
+_MAX_XML_DEPTH = 64
+_MAX_EXPR_DEPTH = 32
+_MAX_EXPR_CHARS = 1000
+_MAX_SHIFT = 64
+
+
+def _depth(root: ET.Element) -> int:
+    """Nesting depth of an element tree, counted without recursion."""
+    deepest, stack = 0, [(root, 1)]
+    while stack:
+        el, d = stack.pop()
+        deepest = max(deepest, d)
+        if d <= _MAX_XML_DEPTH:
+            stack.extend((c, d + 1) for c in el)
+    return deepest
+
+
 def _parse_xml(xml: bytes, path: Path) -> _Model:
     text = xml.rstrip(b"\x00 \t\r\n")
     if not text.rstrip().endswith(b"</sie>"):
@@ -310,6 +330,10 @@ def _parse_xml(xml: bytes, path: Path) -> _Model:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
         raise FormatError(f"{path}: the XML metadata (group 0) does not parse: {exc}") from None
+    depth = _depth(root)
+    if depth > _MAX_XML_DEPTH:
+        raise FormatError(f"{path}: the XML metadata (group 0) nests {depth} elements deep, more than "
+                          f"the {_MAX_XML_DEPTH} an SIE file uses: damaged or hostile")
     if _local(root.tag) != "sie":
         raise FormatError(
             f"{path}: the XML metadata (group 0) has root <{_local(root.tag)}>, not <sie>"
@@ -332,11 +356,22 @@ _BINOPS: dict[type, Callable[[float, float], float]] = {
     ast.Mult: operator.mul,
     ast.Div: lambda x, y: x / y if y else math.nan,
     ast.Mod: lambda x, y: math.fmod(x, y) if y else math.nan,
-    ast.BitAnd: lambda x, y: float(int(x) & int(y)),
-    ast.BitOr: lambda x, y: float(int(x) | int(y)),
-    ast.LShift: lambda x, y: float(int(x) << int(y)),
-    ast.RShift: lambda x, y: float(int(x) >> int(y)),
+    ast.BitAnd: lambda x, y: _bits(x, y, operator.and_),
+    ast.BitOr: lambda x, y: _bits(x, y, operator.or_),
+    ast.LShift: lambda x, y: _bits(x, y, operator.lshift),
+    ast.RShift: lambda x, y: _bits(x, y, operator.rshift),
 }
+
+
+def _bits(x: float, y: float, op: Callable[[int, int], int]) -> float:
+    """A bitwise operator on two values as 64-bit integers; NaN for what is not one (inf, nan,
+    |x| >= 2**64, a shift outside 0..64), never an OverflowError or a 10**9-bit integer."""
+    if not (math.isfinite(x) and math.isfinite(y) and abs(x) < 2.0**64 and abs(y) < 2.0**64):
+        return math.nan
+    a, b = int(x), int(y)
+    if op in (operator.lshift, operator.rshift) and not 0 <= b <= _MAX_SHIFT:
+        return math.nan
+    return float(op(a, b))
 _CMPOPS: dict[type, Callable[[float, float], bool]] = {
     ast.Lt: operator.lt,
     ast.LtE: operator.le,
@@ -358,14 +393,22 @@ class _Expr:
         self.node: ast.AST | None = None
         s = text.strip()
         if s.startswith("{") and s.endswith("}"):
+            if len(s) > _MAX_EXPR_CHARS:
+                raise FormatError(f"{where}: expression of {len(s)} characters is longer than {_MAX_EXPR_CHARS} "
+                                  "(damaged or hostile)")
+            if max(itertools.accumulate(1 if c == "(" else -1 if c == ")" else 0 for c in s)) > _MAX_EXPR_DEPTH:
+                raise FormatError(f"{where}: expression {s[:60]!r}... nests parentheses deeper than {_MAX_EXPR_DEPTH}")
             src = s[1:-1].replace("&&", " and ").replace("||", " or ")
             src = src.replace("!=", "\0").replace("!", " not ").replace("\0", "!=")
             src = src.replace("$", "V_")
             try:
                 self.node = ast.parse(src.strip(), mode="eval").body
-            except SyntaxError:
-                raise FormatError(f"{where}: expression {text!r} does not parse") from None
+            except (SyntaxError, ValueError, MemoryError, RecursionError):  # ValueError: a 5000-digit integer
+                raise FormatError(f"{where}: expression {text[:80]!r} does not parse") from None
             self._check(self.node, where)
+            if _expr_depth(self.node) > _MAX_EXPR_DEPTH:
+                raise FormatError(f"{where}: expression {text[:60]!r}... nests deeper than {_MAX_EXPR_DEPTH} "
+                                  "operations (damaged or hostile)")
         else:
             num = _number(s)
             if num is None:
@@ -396,6 +439,7 @@ class _Expr:
                 not isinstance(sub, ok)
                 or (isinstance(sub, ast.Name) and not sub.id.startswith("V_"))
                 or (isinstance(sub, ast.Constant) and not isinstance(sub.value, int | float))
+                or (isinstance(sub, ast.Constant) and isinstance(sub.value, int) and abs(sub.value) >= 2**64)
             ):
                 raise FormatError(
                     f"{where}: expression {self.text!r} uses something other than "
@@ -408,10 +452,21 @@ class _Expr:
         return _eval(self.node, env)  # type: ignore[arg-type]
 
 
+def _expr_depth(node: ast.AST) -> int:
+    """Depth of an expression tree, counted without recursion (``1+1+...+1`` is as deep as it is long)."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        n, d = stack.pop()
+        deepest = max(deepest, d)
+        if d <= _MAX_EXPR_DEPTH:
+            stack.extend((c, d + 1) for c in ast.iter_child_nodes(n))
+    return deepest
+
+
 def _number(s: str) -> float | None:
     try:
-        return float(int(s, 0))
-    except ValueError:
+        return float(int(s, 0)) if len(s) <= 40 else float(s)
+    except (ValueError, OverflowError):
         try:
             return float(s)
         except ValueError:

@@ -30,6 +30,7 @@ import datetime as _dt
 import json
 import logging
 import math
+import os
 import struct
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -926,19 +927,29 @@ class StoreStats:
 
 
 class _CountingFile:
-    """A seekable binary file that counts the bytes read through it."""
+    """A seekable binary file that counts the bytes read through it.
+
+    A read never asks for more than the bytes left before the end of the file, so a record length
+    damaged into 2**63 cannot make Python allocate that much (``FileIO.read(n)`` allocates `n`
+    bytes first), and a seek outside ``[0, size]`` is a :class:`FormatError`-worthy ``ValueError``.
+    """
 
     def __init__(self, fh: IO[bytes]) -> None:
         self._fh = fh
         self.bytes_read = 0
+        self.size = os.fstat(fh.fileno()).st_size
 
     def read(self, n: int = -1) -> bytes:
-        data = self._fh.read(n)
+        left = max(0, self.size - self._fh.tell())
+        data = self._fh.read(left if n is None or n < 0 or n > left else n)
         self.bytes_read += len(data)
         return data
 
     def seek(self, offset: int, whence: int = 0) -> int:
-        return self._fh.seek(offset, whence)
+        target = offset if whence == 0 else (self._fh.tell() + offset if whence == 1 else self.size + offset)
+        if not 0 <= target <= self.size:
+            raise ValueError(f"seek to byte {target} outside the file ({self.size} bytes)")
+        return self._fh.seek(target)
 
     def tell(self) -> int:
         return self._fh.tell()
@@ -958,26 +969,48 @@ def _decompress(codec: str, raw: bytes, usize: int, where: str) -> bytes:
     import lz4.frame
     import zstandard
 
+    # decompressed piece by piece: memory grows with what the frame really holds, never with a
+    # size field (the chunk's or the frame's own content size) that damage may have made huge
+    step = 1 << 20
     try:
         if codec == "":
             out = bytes(raw)
         elif codec == "lz4":
-            out = lz4.frame.decompress(raw)
+            dec = lz4.frame.LZ4FrameDecompressor()
+            parts, n, data = [], 0, bytes(raw)
+            while not dec.eof and n <= usize:
+                piece = dec.decompress(data, max_length=step)
+                data = b""
+                if not piece:  # the frame is cut short (or empty)
+                    break
+                parts.append(piece)
+                n += len(piece)
+            out = b"".join(parts)
         elif codec == "zstd":
-            out = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
+            parts, n = [], 0
+            with zstandard.ZstdDecompressor().stream_reader(bytes(raw), read_across_frames=False) as r:
+                while n <= usize:
+                    piece = r.read(step)
+                    if not piece:
+                        break
+                    parts.append(piece)
+                    n += len(piece)
+            out = b"".join(parts)
         else:
             raise FormatError(f"{where} has unknown compression {codec!r})")
-    except (RuntimeError, zstandard.ZstdError) as exc:  # what lz4 and zstandard raise on a damaged frame
+    except (RuntimeError, ValueError, zstandard.ZstdError) as exc:  # what lz4 and zstandard raise on a damaged frame
         raise FormatError(f"{where} does not decompress: {type(exc).__name__}: {exc})") from None
     if len(out) != usize:
-        raise FormatError(f"{where} decompresses to {len(out)} bytes, its header says {usize})")
+        more = "more than " if len(out) > usize else ""
+        raise FormatError(f"{where} decompresses to {more}{len(out)} bytes, its header says {usize})")
     return out
 
 
 def _mcap_errors() -> tuple[type[BaseException], ...]:
     from mcap.exceptions import McapError
 
-    return (McapError, struct.error, UnicodeDecodeError, ValueError, KeyError, EOFError)
+    # OverflowError: an offset or length damaged past what a C integer holds
+    return (McapError, struct.error, UnicodeDecodeError, ValueError, KeyError, EOFError, OverflowError)
 
 
 class McapStore:
@@ -1331,11 +1364,18 @@ class McapStore:
         """Channel `name` (samples with ``t0 <= t < t1`` in s), every field as written."""
         info = self.info(name)
         i0, i1 = self._window(info, t0, t1)
-        out = np.empty(i1 - i0, dtype=np.dtype(info.dtype))
-        pos = 0
-        for b in self.iter_blocks(name, t0=t0, t1=t1):
-            out[pos:pos + b.n_samples] = b.data
-            pos += b.n_samples
+        dtype = np.dtype(info.dtype)
+        if (i1 - i0) * dtype.itemsize <= 4 * self._file.size + (1 << 20):
+            out = np.empty(i1 - i0, dtype=dtype)
+            pos = 0
+            for b in self.iter_blocks(name, t0=t0, t1=t1):
+                out[pos:pos + b.n_samples] = b.data
+                pos += b.n_samples
+        else:
+            # more samples than the file's size makes plausible (a channel compressed very well, or
+            # an n_samples damaged into 10**12): gather the blocks the file really holds, so memory
+            # follows the data; iter_blocks raises when they are fewer than n_samples says
+            out = np.concatenate([b.data for b in self.iter_blocks(name, t0=t0, t1=t1)] or [np.empty(0, dtype)])
         return self._channel(info, out, i0)
 
     @staticmethod

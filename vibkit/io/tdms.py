@@ -9,6 +9,7 @@ when the name is unique in the file, else ``group/channel``. Properties are kept
 from __future__ import annotations
 
 import math
+import struct
 import warnings
 from pathlib import Path
 
@@ -17,6 +18,7 @@ import numpy as np
 from .. import units as _units
 from ..errors import FormatError
 from ..recording import Channel, Recording
+from ._bounded import BoundedFile
 
 __all__ = ["FORMAT", "read", "sniff"]
 
@@ -48,7 +50,7 @@ def read(path: str | Path) -> Recording:
     Parameters
     ----------
     path : str or Path
-        ``.tdms`` file (its ``.tdms_index`` is used when present).
+        ``.tdms`` file (a ``.tdms_index`` beside it is not needed and not read).
 
     Returns
     -------
@@ -66,10 +68,26 @@ def read(path: str | Path) -> Recording:
     path = Path(path)
     where = str(path)
     try:
-        f = nptdms.TdmsFile.read(path)
-    except (ValueError, OSError, EOFError, KeyError) as exc:
-        raise FormatError(f"{where}: not a readable TDMS file ({exc})") from None
-    entries = [(g, c) for g in f.groups() for c in g.channels()]
+        fh = BoundedFile(path)
+    except OSError as exc:
+        raise FormatError(f"{where}: cannot be opened ({exc.strerror})") from None
+    with fh:
+        try:
+            # metadata first: the channel lengths the segments claim are checked against the file's
+            # size before npTDMS allocates them (TDMS stores samples uncompressed)
+            f = nptdms.TdmsFile.open(fh)
+            entries = [(g, c) for g in f.groups() for c in g.channels()]
+            claimed = sum(len(c) * (c.dtype.itemsize if c.dtype is not None and c.dtype.kind in "iuf" else 1)
+                          for _, c in entries)
+            if claimed > fh.size:
+                raise FormatError(f"{where}: not a readable TDMS file (its segments claim {claimed} bytes of samples, "
+                                  f"the file holds {fh.size}: damaged)")
+            data_of = {(g.name, c.name): np.asarray(c[:]) for g, c in entries}
+        # struct.error: a cut segment; NotImplementedError: a damaged data type code; OverflowError,
+        # IndexError, TypeError: counts and offsets damaged beyond what npTDMS checks
+        except (ValueError, OSError, EOFError, KeyError, IndexError, TypeError, OverflowError, struct.error,
+                NotImplementedError) as exc:
+            raise FormatError(f"{where}: not a readable TDMS file ({type(exc).__name__}: {exc})") from None
     if not entries:
         raise FormatError(f"{where}: TDMS file holds no channels")
     counts: dict[str, int] = {}
@@ -85,10 +103,10 @@ def read(path: str | Path) -> Recording:
             raise FormatError(f"{where}: channel {full!r} has no wf_increment property (not a waveform); "
                               "vibkit needs evenly sampled channels")
         inc = float(inc)
-        if not (math.isfinite(inc) and inc > 0):
+        if not (math.isfinite(inc) and inc > 0 and math.isfinite(1.0 / inc)):
             raise FormatError(f"{where}: channel {full!r}: wf_increment={inc!r} must be > 0")
         name = c.name if counts[c.name] == 1 else full
-        data = np.asarray(c[:])
+        data = data_of[(g.name, c.name)]
         if data.dtype.kind not in "iuf":
             raise FormatError(f"{where}: channel {full!r} holds {data.dtype} data, not numbers")
         if data.dtype.kind == "f":

@@ -203,7 +203,12 @@ def _binary_samples(path: Path, start: int, d: Mapping[str, Any], idx: int) -> N
         lines = head.splitlines(keepends=True)
         if len(lines) < 14:
             raise FormatError(f"{path}: dataset {idx} (58b) header is cut short: the file is truncated or corrupt")
-        fh.seek(start + sum(len(x) for x in lines[:13]))
+        at = start + sum(len(x) for x in lines[:13])
+        left = path.stat().st_size - at
+        if n < 0 or n * itemsize > left:  # checked before reading: num_pts=10**12 must not allocate 8 TB
+            raise FormatError(f"{path}: dataset {idx} ({d.get('id1', '')!r}) header says num_pts={n} but the file "
+                              f"holds {max(0, left) // itemsize} values: the file is truncated or corrupt")
+        fh.seek(at)
         raw = fh.read(n * itemsize)
     if len(raw) < n * itemsize:
         raise FormatError(f"{path}: dataset {idx} ({d.get('id1', '')!r}) header says num_pts={n} but the file holds "

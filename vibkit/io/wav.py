@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 import sys
 import warnings
 from collections.abc import Mapping, Sequence
@@ -129,10 +130,13 @@ def read(path: str | Path, *, calibration: float | Sequence[float] | Mapping[str
 
     path = Path(path)
     where = str(path)
+    _check_riff(path)
     try:
         fs, data = wavfile.read(path, mmap=False)
-    except (ValueError, OSError, EOFError, UnboundLocalError) as exc:  # scipy 1.17 raises the last on some junk
-        raise FormatError(f"{where}: not a readable WAV file ({exc})") from None
+    # scipy 1.17 raises UnboundLocalError on some junk, struct.error on a cut fmt chunk and
+    # ZeroDivisionError on a zero block align that _check_riff did not see (RF64)
+    except (ValueError, OSError, EOFError, UnboundLocalError, struct.error, ZeroDivisionError) as exc:
+        raise FormatError(f"{where}: not a readable WAV file ({type(exc).__name__}: {exc})") from None
     if data.ndim == 1:
         data = data[:, None]
     n_ch = data.shape[1]
@@ -193,6 +197,51 @@ def read(path: str | Path, *, calibration: float | Sequence[float] | Mapping[str
     if side_path is not None:
         meta_rec["wav:sidecar"] = side_path.name
     return Recording(tuple(chans), meta_rec)
+
+
+def _check_riff(path: Path) -> None:
+    """The RIFF chunk sizes fit in the file and the fmt chunk describes samples (before scipy reads it).
+
+    A damaged header would otherwise give scipy's ``struct.error`` / ``ZeroDivisionError``, or a
+    data size that makes it allocate more than the file holds.
+    """
+    where = str(path)
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        head = fh.read(12)
+        if len(head) < 12:
+            raise FormatError(f"{where}: not a readable WAV file (RIFF header cut short at {len(head)} bytes)")
+        big = head[:4] == b"RIFX"
+        rf64 = head[:4] == b"RF64"
+        order = "big" if big else "little"
+        pos, fmt_seen = 12, False
+        while pos + 8 <= size:
+            fh.seek(pos)
+            chunk = fh.read(8)
+            cid, n = chunk[:4], int.from_bytes(chunk[4:8], order)
+            if rf64 and n == 0xFFFFFFFF:
+                return  # the true size is in the ds64 chunk, which scipy checks
+            if cid == b"fmt ":
+                if n < 16 or pos + 8 + 16 > size:
+                    raise FormatError(f"{where}: not a readable WAV file (fmt chunk of {n} bytes, at least 16 needed)")
+                f = fh.read(16)
+                channels = int.from_bytes(f[2:4], order)
+                rate = int.from_bytes(f[4:8], order)
+                align = int.from_bytes(f[12:14], order)
+                bits = int.from_bytes(f[14:16], order)
+                if channels < 1 or rate < 1 or bits < 1 or align < 1:
+                    raise FormatError(f"{where}: not a readable WAV file (fmt chunk says {channels} channels, "
+                                      f"{rate} Hz, {bits} bits, block align {align}; each must be >= 1)")
+                fmt_seen = True
+            elif cid == b"data":
+                if not fmt_seen:
+                    raise FormatError(f"{where}: not a readable WAV file (data chunk before the fmt chunk)")
+                if pos + 8 + n > size:
+                    raise FormatError(f"{where}: not a readable WAV file (data chunk of {n} bytes at byte {pos}, "
+                                      f"but the file ends at {size}: cut short or damaged)")
+                return
+            pos += 8 + n + (n & 1)
+    raise FormatError(f"{where}: not a readable WAV file (no fmt and data chunk)")
 
 
 def _bits(path: Path, data: np.ndarray) -> int:
