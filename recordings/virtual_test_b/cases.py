@@ -303,7 +303,7 @@ def all_cases() -> tuple[Case, ...]:
         Spec(_gear("A", 0.43), 10240.0, 8.0, _line(_ramp(288.0, 250.0, 8.0), -700.0),
              S_STD[:2], MODES_A,
              Excitation(mesh_um=MESH, pinion_n=PINION, polygon_mm={24: 0.025}, rail_um=3.0, contact="hertz"),
-             seed=2212, tacho=("TACHO", 90), speed=("SPEED", 10.0, 0.2, 0.1)),
+             seed=2212, tacho=("TACHO", 60), speed=("SPEED", 10.0, 0.2, 0.1)),
         concealment="the 2N line smears over 1420 -> 1230 Hz (its top edge under the known 1432 Hz mode), "
                     "3N is weak, both >= 15 dB under the polygon line and under the rough-rail broadband",
         profile_text="braking 288 -> 250 km/h"))

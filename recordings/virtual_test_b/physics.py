@@ -46,7 +46,7 @@ POST_S = 0.5    # tail (s) generated and discarded
 R_BASE_M = 0.104  # pinion base radius (m, module 6, 35 teeth, 18 deg helix)
 P0_N = 70e3     # static wheel load (N)
 M_UNSPRUNG = 950.0  # unsprung mass per contact (kg)
-RIGID_WHEELSET_SHARE = 0.25  # participation of the wheelset modes left when the wheelset is rigid
+RIGID_WHEELSET_SHARE = 0.15  # participation of the wheelset modes left when the wheelset is rigid
 T_REF = 1000.0  # torque the TE amplitudes are quoted at (N*m)
 
 
