@@ -67,25 +67,29 @@ def run(args: argparse.Namespace) -> int:
     mcap_path = src if src.suffix == ".mcap" else out / f"{src.stem}.mcap"
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    wrote_mcap = False
+    written: list[Path] = []
     try:
         if src.suffix != ".mcap":
             write_mcap(rec, mcap_path, overwrite=True)
-            wrote_mcap = True
+            written.append(mcap_path)
             rec = load(mcap_path)  # every analysis below runs on what the store gives back
         say("diagnose")
         diagnosis = diagnose(rec, cfg, progress=say)
         say("report")
         html = write_report_html(rec, cfg, diagnosis=diagnosis, progress=say)
+        report_path = atomic_write_bytes(out / "report.html", html.encode("utf-8"), overwrite=True)
+        written.append(report_path)
+        emit_json(diagnosis.to_json(), str(out / "diagnosis.json"), force=True)
+        written.append(out / "diagnosis.json")
+        cfg_out = write_config(diagnosis.config_after, out / "improved_model.toml", overwrite=True)
     except BaseException:
-        if wrote_mcap:  # a failed run leaves no store behind that looks like a finished demo
-            mcap_path.unlink(missing_ok=True)
+        # a failed or interrupted run leaves nothing that looks like a finished demo: the files
+        # this run wrote go (each was written whole, by rename, but the set would be partial)
+        for p in written:
+            p.unlink(missing_ok=True)
         if created and not any(out.iterdir()):
             out.rmdir()
         raise
-    report_path = atomic_write_bytes(out / "report.html", html.encode("utf-8"), overwrite=True)
-    emit_json(diagnosis.to_json(), str(out / "diagnosis.json"), force=True)
-    cfg_out = write_config(diagnosis.config_after, out / "improved_model.toml", overwrite=True)
     if sys.stderr.isatty():
         sys.stderr.write("\r\033[K")
 

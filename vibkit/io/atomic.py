@@ -36,9 +36,9 @@ def atomic_output(path: str | Path, *, overwrite: bool = False,
     check_output(path, overwrite=overwrite, sources=sources)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
+    try:  # from here on an interrupt (Ctrl-C) or an error removes the temp file
+        umask = os.umask(0)
+        os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; an output gets the usual permissions
         with os.fdopen(fd, "wb") as fh:
             yield fh
