@@ -7,7 +7,7 @@ counterfactual recording (:func:`without_effect`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 from .physics import Excitation, Gear, Mode, Profile, Sensor, Spec, mode_frequency
 
@@ -73,7 +73,6 @@ class Case:
     concealment: str = ""
     drivetrain: str = "A"
     profile_text: str = ""
-    notes: dict = field(default_factory=dict)
 
     @property
     def files(self) -> tuple[str, ...]:
