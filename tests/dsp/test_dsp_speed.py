@@ -8,7 +8,9 @@ import pytest
 from vibkit.config import ChannelMap, Drivetrain, ModelConfig, parse_config
 from vibkit.dsp.speed import (
     SpeedReference,
+    looks_like_tacho,
     refine_speed,
+    speed_choice,
     speed_from_channel,
     speed_from_tacho,
     speed_from_vibration,
@@ -180,6 +182,28 @@ def test_speed_reference_prefers_tacho_then_speed_then_vibration(runup: SpeedRef
     assert r4.source == "vibration" and r4.params["order"] == 85.0
     with pytest.raises(ParameterError, match="no speed reference: the config names no"):
         speed_reference(Recording((Channel("X", np.zeros(10), 1.0, "N*m", "torque"),)), ModelConfig())
+
+
+def test_speed_choice_names_the_source_and_the_unused_tacho(runup: SpeedReference) -> None:
+    """What speed_reference will use, said before computing; a pulse train in V left as role
+    'other' (as a UFF stores a tacho) is listed as tacho-like when the speed channel is chosen."""
+    tc, _ = tacho_channel(runup, pulses_per_rev=90, fs=20_000.0)
+    sc = speed_channel(runup, fs=10.0, step_kmh=1.0)
+    other = tc.replace(role="other", name="CH4")  # a pulse train, not named like a tacho
+    rec = Recording((other, sc))
+    c = speed_choice(rec, ModelConfig())
+    assert (c.kind, c.channel, c.why, c.tacho_like) == ("speed", "SPEED", "role speed", ("CH4",))
+    assert c.describe() == "speed channel SPEED (role speed)"
+    cfg = parse_config({"channels": {"tacho": "CH4", "tacho_pulses_per_rev": 90}})
+    c2 = speed_choice(rec, cfg)
+    assert (c2.kind, c2.pulses_per_rev, c2.tacho_like) == ("tacho", 90, ())
+    assert c2.describe() == "tacho CH4 (90 pulses/rev, [channels] tacho)"
+    assert speed_reference(rec, cfg).source == "tacho"
+    # named like a tacho, or a two-level pulse train, in V and role other; not a sine or a speed
+    sine = Channel("CH5", np.sin(np.arange(5000) / 10.0), 1000.0, "V")
+    assert looks_like_tacho(other) and not looks_like_tacho(sine) and not looks_like_tacho(sc)
+    assert looks_like_tacho(sine.replace(name="Tacho_Axle1"))
+    assert not looks_like_tacho(tc)  # role tacho already: used as one
 
 
 def test_the_two_frequency_facts() -> None:

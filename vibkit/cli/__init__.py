@@ -15,6 +15,7 @@ import warnings
 from collections.abc import Sequence
 
 from ..errors import VibkitError
+from ._common import drop_notes, flush_notes, reset_state
 
 VERBS = ("ingest", "info", "export", "spectrum", "spectrogram", "orders", "polygon", "sidebands",
          "intensity", "fatigue", "simulate", "compare", "diagnose", "report", "demo")
@@ -75,6 +76,7 @@ def _on_sigint(signum: int, frame: object) -> None:
 
 
 def _interrupted(verb: str | None) -> int:
+    drop_notes()
     if sys.stderr.isatty():
         sys.stderr.write("\r\033[K")  # clear a progress line
     print(f"vibkit {verb}: interrupted" if verb else "vibkit: interrupted", file=sys.stderr)
@@ -84,6 +86,7 @@ def _interrupted(verb: str | None) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one verb; every interruption (Ctrl-C, however it surfaces) is exit 130 with one line."""
     verb: str | None = None
+    reset_state()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -94,12 +97,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not getattr(args, "func", None):
             parser.print_help(sys.stderr)
             return 2
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        flush_notes()  # the config used, the defaults taken, the speed source: said once the verb succeeded
+        return code
     except KeyboardInterrupt:
         return _interrupted(verb)
     except VibkitError as exc:
         if _SIGINT_SEEN or _caused_by_interrupt(exc):
             return _interrupted(verb)
+        drop_notes()
         print(f"vibkit {verb}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -99,16 +99,123 @@ def open_recording(path: str, fmt: str = "auto", *, fs: float | None = None) -> 
     _remember_input(path)
     p = Path(path)
     if fs is None:
-        return load(p, format=fmt)
-    fmt = detect_format(p) if fmt == "auto" else fmt
-    return load(p, format=fmt, **reader_options(p, fmt, loader(fmt), fs))
+        rec = load(p, format=fmt)
+    else:
+        fmt = detect_format(p) if fmt == "auto" else fmt
+        rec = load(p, format=fmt, **reader_options(p, fmt, loader(fmt), fs))
+    if _STATE["verb"] in _SPEED_ON_OPEN and _STATE["config"] is not None:
+        announce_speed(rec, _STATE["config"])
+    return rec
+
+
+# verbs whose numbers depend on the drivetrain geometry (orders, mesh and polygon lines, speed from
+# a tacho or a speed channel, the model): each says which geometry keys it took from the seed gearbox
+DRIVETRAIN_VERBS = frozenset({"orders", "polygon", "sidebands", "spectrogram", "intensity", "simulate", "compare",
+                              "diagnose", "report", "demo"})
+DRIVETRAIN_KEYS = ("pinion_teeth", "gear_teeth", "wheel_radius_m")
+# verbs whose speed source is picked inside the library (report, the model, compare/diagnose): the
+# source is announced when the recording is opened (open_recording); the verbs with --tacholess
+# announce it in polygon.wheel_speed, once they know the speed will be computed
+_SPEED_ON_OPEN = frozenset({"report", "compare", "diagnose", "simulate"})
+
+# the verb and config of this process (set by config_from), so that open_recording and
+# announce_speed say things the same way for every verb
+_STATE: dict[str, Any] = {"verb": None, "config": None, "opened": 0, "notes": []}
+
+
+def note(verb: str | None, text: str) -> None:
+    """A line ``vibkit VERB: text`` for stderr, held until :func:`flush_notes`.
+
+    The notes (the config used, the defaults taken, the speed source) are printed when the verb
+    succeeds, or before its first progress line on a terminal; a verb that fails prints only its
+    one error line, and an interrupted one only ``interrupted``.
+    """
+    _STATE["notes"].append(f"vibkit {verb}: {text}" if verb else f"vibkit: {text}")
+
+
+def flush_notes() -> None:
+    """Print the held notes on stderr (a progress line on a terminal is cleared first)."""
+    notes, _STATE["notes"] = _STATE["notes"], []
+    if notes:
+        clear = "\r\033[K" if sys.stderr.isatty() else ""
+        sys.stderr.write(clear + "".join(f"{n}\n" for n in notes))
+        sys.stderr.flush()
+
+
+def drop_notes() -> None:
+    _STATE["notes"] = []
+
+
+def reset_state() -> None:
+    """Forget the verb, config and notes of a previous main() call in this process."""
+    _STATE.update(verb=None, config=None, opened=0, notes=[])
+
+
+def config_beside(recording: str | Path) -> Path | None:
+    """``NAME.toml`` next to the recording ``NAME.uff`` / ``NAME.mcap`` / ..., when it exists."""
+    p = Path(recording)
+    cand = p.with_suffix(".toml") if p.suffix else p.with_name(p.name + ".toml")
+    if p.name.endswith(".csv.gz"):
+        cand = p.with_name(p.name[: -len(".csv.gz")] + ".toml")
+    return cand if cand.is_file() and cand.resolve() != p.resolve() else None
+
+
+def _recording_arg(args: argparse.Namespace) -> str | None:
+    """The (first) recording a verb reads: FILE, the first of FILE..., or --profile."""
+    f = getattr(args, "file", None)
+    if isinstance(f, (list, tuple)):
+        f = f[0] if f else None
+    return f or getattr(args, "profile", None)
 
 
 def config_from(args: argparse.Namespace) -> ModelConfig:
+    """The verb's config: ``--config``, else ``NAME.toml`` beside the recording (said on stderr),
+    else the seed gearbox. A verb that uses the drivetrain says which geometry keys it defaulted
+    (one line, the same for every verb: DRIVETRAIN_VERBS)."""
+    verb = getattr(args, "verb", None)
     path = getattr(args, "config", None)
+    if not path:
+        rec = _recording_arg(args)
+        beside = config_beside(rec) if rec else None
+        if beside is not None:
+            path = str(beside)
+            note(None, f"using config {beside} (beside the recording)")
     if path:
         _remember_input(path)
-    return load_config(path)
+    cfg = load_config(path)
+    _STATE.update(verb=verb, config=cfg, opened=0)
+    if verb in DRIVETRAIN_VERBS:
+        note_defaults(cfg, verb)
+    return cfg
+
+
+def note_defaults(cfg: ModelConfig, verb: str | None) -> None:
+    """Say which drivetrain keys come from the seed gearbox (nothing when the config gives them all)."""
+    dt = cfg.drivetrain
+    missing = [k for k in DRIVETRAIN_KEYS if f"drivetrain.{k}" not in cfg.given_keys]
+    if not missing:
+        return
+    values = ", ".join(f"{k} = {getattr(dt, k):g}" for k in missing)
+    where = f"{cfg.source}: [drivetrain] gives no {', '.join(missing)}" if cfg.source else "no config"
+    note(verb, f"{where}: the seed gearbox's {values} (give them in --config M.toml)")
+
+
+def announce_speed(rec: Recording, cfg: ModelConfig, *, verb: str | None = None,
+                   vibration_channel: str | None = None) -> None:
+    """Say on stderr where the speed comes from, and warn when a coarse speed channel or an
+    estimate is used while a tacho-like channel is in the recording."""
+    from ..dsp.speed import speed_choice
+
+    verb = verb or _STATE["verb"]
+    choice = speed_choice(rec, cfg, vibration_channel=vibration_channel)
+    _STATE["opened"] += 1
+    who = f"{rec.source_name}: " if _STATE["opened"] > 1 else ""
+    note(verb, f"{who}speed from {choice.describe()}")
+    if choice.kind != "tacho" and choice.tacho_like:
+        like = rec.channel(choice.tacho_like[0])
+        note(verb, f"warning: {who}channel {like.name!r} ({like.unit}, role {like.role!r}) looks like a tacho, but the "
+                   f"speed comes from the coarser {choice.describe()}: give [channels] tacho = \"{like.name}\" and "
+                   "tacho_pulses_per_rev in --config M.toml (or in NAME.toml beside the recording)")
 
 
 def _jsonable(obj: Any) -> Any:
@@ -185,6 +292,7 @@ def progress_printer(verb: str):
 
     def say(step: str) -> None:
         if tty:
+            flush_notes()
             sys.stderr.write(f"\r\033[Kvibkit {verb}: [{time.monotonic() - t0:6.1f} s] {step}")
             sys.stderr.flush()
 

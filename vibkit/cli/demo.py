@@ -16,7 +16,9 @@ import time
 from pathlib import Path
 
 from ..errors import ParameterError
-from ._common import emit_json, progress_printer
+from ..recording import Recording
+from ._common import announce_speed, emit_json, note_defaults, progress_printer
+from .ingest import with_config_role
 
 DEMO = "demo_linetest"
 
@@ -63,6 +65,11 @@ def run(args: argparse.Namespace) -> int:
     say(f"ingest {src.name}")
     rec = load(src)  # a bad recording or config stops the demo before it creates anything
     cfg = load_config(cfg_path)
+    # the config's [channels] roles go into the ingested store, as `vibkit ingest --config` does
+    # (the UFF's tacho in V would otherwise be stored as 'other' and the store analysed without it)
+    rec = Recording(tuple(with_config_role(ch, cfg) for ch in rec.channels), rec.metadata)
+    note_defaults(cfg, "demo")
+    announce_speed(rec, cfg, verb="demo")
     # an .mcap recording is analysed as it is (nothing ingested); a vendor file is ingested into out/
     mcap_path = src if src.suffix == ".mcap" else out / f"{src.stem}.mcap"
     created = not out.exists()

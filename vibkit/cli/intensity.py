@@ -18,6 +18,7 @@ from ._common import (
     add_force,
     add_input,
     add_json,
+    announce_speed,
     config_from,
     emit_json,
     open_recording,
@@ -54,6 +55,7 @@ def optional_speed(rec: Recording, cfg: ModelConfig) -> SpeedReference | None:
     """The speed reference when the recording has a tacho/speed source (no tacholess estimate)."""
     cm = cfg.channels
     if cm.tacho or cm.speed or rec.by_role("tacho") or rec.by_role("speed"):
+        announce_speed(rec, cfg)
         return speed_reference(rec, cfg)
     return None
 

@@ -10,7 +10,7 @@ from ..config import ModelConfig
 from ..diagnostics.intensity import channel_direction
 from ..diagnostics.polygon import polygon_orders
 from ..dsp.speed import SpeedReference, speed_reference
-from ..errors import ConfigError, ParameterError
+from ..errors import ParameterError
 from ..recording import Channel, Recording
 from ._common import (
     add_config,
@@ -18,14 +18,13 @@ from ._common import (
     add_force,
     add_input,
     add_json,
+    announce_speed,
     config_from,
     emit_json,
     open_recording,
     save_figure,
 )
 from .intensity import check_outputs
-
-NEEDED = ("drivetrain.wheel_radius_m", "drivetrain.gear_teeth", "drivetrain.pinion_teeth")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -54,21 +53,13 @@ def add_speed_args(p: argparse.ArgumentParser) -> None:
                    help="without a tacho or speed channel, estimate the wheel speed from the mesh order in the vibration")
 
 
-def require_drivetrain(cfg: ModelConfig, verb: str) -> None:
-    """With --config, the drivetrain keys the analysis needs must be given (not defaulted)."""
-    if not cfg.source:
-        return
-    for key in NEEDED:
-        if key not in cfg.given_keys:
-            table, name = key.split(".")
-            raise ConfigError(f"{cfg.source}: [{table}] {name} is missing; {verb} needs the wheel radius and both teeth counts")
-
-
 def wheel_speed(rec: Recording, cfg: ModelConfig, *, tacholess: bool, channel: str | None = None) -> SpeedReference:
+    """The speed reference of a verb with ``--tacholess``; its source said on stderr (announce_speed)."""
     cm = cfg.channels
     if not (cm.tacho or cm.speed or rec.by_role("tacho") or rec.by_role("speed") or tacholess):
         raise ParameterError("no speed reference: the recording has no tacho or speed channel (role or [channels] tacho/speed "
                              "of --config); pass --tacholess to estimate it from the mesh order")
+    announce_speed(rec, cfg, vibration_channel=channel)
     return speed_reference(rec, cfg, vibration_channel=channel)
 
 
@@ -87,7 +78,6 @@ def pick_channels(rec: Recording, cfg: ModelConfig, names: list[str] | None) -> 
 def run(args: argparse.Namespace) -> int:
     check_outputs(args)
     cfg = config_from(args)
-    require_drivetrain(cfg, "polygon")
     rec = open_recording(args.file, args.format, fs=args.fs)
     chans = pick_channels(rec, cfg, args.channel)
     speed = wheel_speed(rec, cfg, tacholess=args.tacholess, channel=chans[0].name)

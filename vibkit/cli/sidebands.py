@@ -18,7 +18,7 @@ from ._common import (
     save_figure,
 )
 from .intensity import check_outputs
-from .polygon import add_speed_args, pick_channels, require_drivetrain, wheel_speed
+from .polygon import add_speed_args, pick_channels, wheel_speed
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -43,7 +43,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     check_outputs(args)
     cfg = config_from(args)
-    require_drivetrain(cfg, "sidebands")
     rec = open_recording(args.file, args.format, fs=args.fs)
     ch = pick_channels(rec, cfg, [args.channel] if args.channel else None)[0]
     speed = wheel_speed(rec, cfg, tacholess=args.tacholess, channel=ch.name)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import logging
 import math
+import re
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -29,8 +30,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from ..config import ModelConfig
 
-__all__ = ["SpeedReference", "refine_speed", "speed_from_channel", "speed_from_tacho", "speed_from_vibration",
-           "speed_reference"]
+__all__ = ["SpeedChoice", "SpeedReference", "looks_like_tacho", "refine_speed", "speed_choice", "speed_from_channel",
+           "speed_from_tacho", "speed_from_vibration", "speed_reference"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -754,8 +755,115 @@ def _no_ppr(ch: Channel) -> ParameterError:
                           "'pulses_per_rev' in its metadata): give [channels] tacho_pulses_per_rev in --config")
 
 
+@dataclass(frozen=True, slots=True)
+class SpeedChoice:
+    """Which source :func:`speed_reference` takes the speed from, decided before any computation.
+
+    Attributes
+    ----------
+    kind : {"tacho", "speed", "vibration"}
+        Tacho pulses, a speed channel, or tacholess tracking of the mesh order in a vibration.
+    channel : str
+        The channel the speed comes from.
+    why : str
+        What picked it: ``"[channels] tacho"``, ``"[channels] speed"``, ``"role tacho"``,
+        ``"role speed"`` or ``"no tacho or speed channel"``.
+    pulses_per_rev : int or None
+        Of a tacho (None for the other kinds).
+    tacho_like : tuple of str
+        Channels that look like a tacho (named like one, or a two-level pulse train) but are not
+        used as one: a coarse speed channel or an estimate was chosen while one of these exists.
+    """
+
+    kind: str
+    channel: str
+    why: str
+    pulses_per_rev: int | None = None
+    tacho_like: tuple[str, ...] = ()
+
+    def describe(self) -> str:
+        """``tacho TACHO (90 pulses/rev, [channels] tacho)`` and the like, for a one-line message."""
+        if self.kind == "tacho":
+            return f"tacho {self.channel} ({self.pulses_per_rev} pulses/rev, {self.why})"
+        if self.kind == "speed":
+            return f"speed channel {self.channel} ({self.why})"
+        return f"estimated from the vibration (mesh order on {self.channel}; {self.why})"
+
+
+_TACHO_NAME = re.compile(r"tach|pulse|puls|encoder|phonic|keyphas|zahnrad|impuls|\bppr\b|once.?per.?rev", re.I)
+
+
+def looks_like_tacho(ch: Channel) -> bool:
+    """A channel that is probably a tacho the source did not mark as one: role ``other``, in V (or
+    counts, unit 1), and named like a tacho or holding a two-level pulse train (>= 80 % of the first
+    100 000 samples within 20 % of the range from the lowest or highest level, >= 20 edges)."""
+    if ch.role != "other" or ch.unit not in ("V", "mV", "1"):
+        return False
+    if _TACHO_NAME.search(ch.name):
+        return True
+    x = np.asarray(ch.data[:100_000], dtype=np.float64)
+    x = x[np.isfinite(x)]
+    if x.size < 100:
+        return False
+    lo, hi = float(x.min()), float(x.max())
+    if not hi > lo:
+        return False
+    u = (x - lo) / (hi - lo)
+    two_level = np.count_nonzero((u < 0.2) | (u > 0.8)) >= 0.8 * u.size  # a sine: 59 %
+    edges = np.count_nonzero(np.diff(u > 0.5))
+    return bool(two_level and edges >= 20)
+
+
+def speed_choice(rec: Recording, config: ModelConfig, *, vibration_channel: str | None = None) -> SpeedChoice:
+    """The source :func:`speed_reference` uses (see there for the order of preference).
+
+    Raises
+    ------
+    ParameterError
+        As :func:`speed_reference`: a config channel that is not in the recording, a tacho without
+        pulses per revolution, or no source at all.
+    """
+    cm = config.channels
+    for key, name in (("tacho", cm.tacho), ("speed", cm.speed), ("torque", cm.torque)):
+        if name and name not in rec:
+            src = f" ({config.source})" if config.source else ""
+            raise ParameterError(f"[channels] {key}={name!r}{src}: no such channel in the recording"
+                                 f"{nearest(name, rec.names)}; channels: {', '.join(rec.names)}")
+    if cm.tacho:
+        ch = rec.channel(cm.tacho)
+        ppr = _pulses_per_rev(ch, config)
+        # a config that names the tacho but not its pulses means the documented default
+        return SpeedChoice("tacho", ch.name, "[channels] tacho",
+                           ppr if ppr is not None else int(config.channels.tacho_pulses_per_rev))
+    like = tuple(c.name for c in rec.channels if looks_like_tacho(c))
+    if cm.speed:
+        return SpeedChoice("speed", cm.speed, "[channels] speed", tacho_like=like)
+    tachos = rec.by_role("tacho")
+    speeds = rec.by_role("speed")
+    if tachos:
+        ch = tachos[0]
+        ppr = _pulses_per_rev(ch, config)
+        if ppr is not None:
+            return SpeedChoice("tacho", ch.name, "role tacho", ppr)
+        if not speeds:
+            raise _no_ppr(ch)
+        _log.info("speed reference: tacho %s has no pulses_per_rev; using speed channel %s", ch.name, speeds[0].name)
+        like = (ch.name, *like)
+    if speeds:
+        return SpeedChoice("speed", speeds[0].name, "role speed", tacho_like=like)
+    name = vibration_channel or (cm.response[0] if cm.response else None)
+    if name is None:
+        acc = rec.by_role("acceleration")
+        name = acc[0].name if acc else None
+    if name is None:
+        raise ParameterError(
+            "no speed reference: the config names no [channels] tacho or speed, no channel has role tacho "
+            "or speed, and there is no response/acceleration channel to track the mesh order in")
+    return SpeedChoice("vibration", name, "no tacho or speed channel", tacho_like=like)
+
+
 def speed_reference(rec: Recording, config: ModelConfig, *, vibration_channel: str | None = None) -> SpeedReference:
-    """The recording's speed reference, from the best source there is.
+    """The recording's speed reference, from the best source there is (:func:`speed_choice`).
 
     Order of preference: ``[channels] tacho`` of the config (with ``tacho_pulses_per_rev``), then
     ``[channels] speed`` (with ``speed_delay_s``), then a channel of role ``tacho`` or ``speed``,
@@ -767,42 +875,13 @@ def speed_reference(rec: Recording, config: ModelConfig, *, vibration_channel: s
     ParameterError
         When the recording holds no usable source (the message names what is missing).
     """
+    choice = speed_choice(rec, config, vibration_channel=vibration_channel)
     cm, dt = config.channels, config.drivetrain
     R = dt.wheel_radius_m
-    for key, name in (("tacho", cm.tacho), ("speed", cm.speed), ("torque", cm.torque)):
-        if name and name not in rec:
-            src = f" ({config.source})" if config.source else ""
-            raise ParameterError(f"[channels] {key}={name!r}{src}: no such channel in the recording"
-                                 f"{nearest(name, rec.names)}; channels: {', '.join(rec.names)}")
-    if cm.tacho:
-        ch = rec.channel(cm.tacho)
-        ppr = _pulses_per_rev(ch, config)
-        if ppr is None:
-            # a config that names the tacho but not its pulses means the documented default
-            ppr = int(config.channels.tacho_pulses_per_rev)
-        return speed_from_tacho(ch, pulses_per_rev=ppr, wheel_radius_m=R)
-    if cm.speed:
-        return speed_from_channel(rec.channel(cm.speed), wheel_radius_m=R, delay_s=cm.speed_delay_s)
-    tachos = rec.by_role("tacho")
-    speeds = rec.by_role("speed")
-    if tachos:
-        ch = tachos[0]
-        ppr = _pulses_per_rev(ch, config)
-        if ppr is not None:
-            _log.info("speed reference: tacho channel %s (role), %d pulses/rev", ch.name, ppr)
-            return speed_from_tacho(ch, pulses_per_rev=ppr, wheel_radius_m=R)
-        if not speeds:
-            raise _no_ppr(ch)
-        _log.info("speed reference: tacho %s has no pulses_per_rev; using speed channel %s", ch.name, speeds[0].name)
-    if speeds:
-        return speed_from_channel(speeds[0], wheel_radius_m=R, delay_s=cm.speed_delay_s)
-    name = vibration_channel or (cm.response[0] if cm.response else None)
-    if name is None:
-        acc = rec.by_role("acceleration")
-        name = acc[0].name if acc else None
-    if name is None:
-        raise ParameterError(
-            "no speed reference: the config names no [channels] tacho or speed, no channel has role tacho "
-            "or speed, and there is no response/acceleration channel to track the mesh order in")
-    _log.info("speed reference: tacholess, mesh order %d on %s", dt.gear_teeth, name)
-    return speed_from_vibration(rec.channel(name), order=float(dt.gear_teeth), wheel_radius_m=R)
+    ch = rec.channel(choice.channel)
+    _log.info("speed reference: %s", choice.describe())
+    if choice.kind == "tacho":
+        return speed_from_tacho(ch, pulses_per_rev=int(choice.pulses_per_rev or 0), wheel_radius_m=R)
+    if choice.kind == "speed":
+        return speed_from_channel(ch, wheel_radius_m=R, delay_s=cm.speed_delay_s)
+    return speed_from_vibration(ch, order=float(dt.gear_teeth), wheel_radius_m=R)
