@@ -225,19 +225,21 @@ _SIE_XML = """<?xml version="1.0" encoding="UTF-8"?>
    <read var="checksum" bits="32" type="uint" endian="big"/>
    <read var="size2" bits="32" type="uint" endian="big" value="{$size}"/>
  </loop></decoder>
+ <test id="0"/>
  <decoder id="2">
-  <set var="v0" value="EXPR"/>
-  <loop><read var="v1" bits="16" type="int" endian="little"/><sample/></loop>
+  <read var="v0" bits="64" type="uint" endian="little"/>
+  <set var="x" value="EXPR"/>
+  <loop var="v0"><read var="v1" bits="16" type="int" endian="little"/><sample/></loop>
  </decoder>
- <test id="1">
-  <channel id="1" name="GB_Z" group="2">
-   <tag id="core:schema">somat:timhis</tag><tag id="core:sample_rate">100</tag>
-   <dim index="0"><data decoder="2" v="0"/></dim>
-   <dim index="1"><tag id="core:units">m/s^2</tag><data decoder="2" v="1"/></dim>
-  </channel>
- </test>
+ <ch id="0" test="0" name="GB_Z" group="2">
+  <tag id="core:schema">somat:sequential</tag><tag id="core:sample_rate">100</tag>
+  <tag id="somat:datamode_type">time_history</tag>
+  <dim index="0"><tag id="core:units">seconds</tag><xform scale="0.01" offset="0"/><data decoder="2" v="0"/></dim>
+  <dim index="1"><tag id="core:units">m/s^2</tag><data decoder="2" v="1"/></dim>
+ </ch>
 </sie>
 """
+_SIE_DATA = struct.pack("<Q", 0) + np.arange(8, dtype="<i2").tobytes()
 
 
 def _sie(tmp_path: Path, expr: str, *, wrap: int = 0) -> Path:
@@ -245,7 +247,7 @@ def _sie(tmp_path: Path, expr: str, *, wrap: int = 0) -> Path:
     if wrap:
         xml = xml.replace(" <test id=", " " + "<x>" * wrap + "</x>" * wrap + "\n <test id=")
     p = tmp_path / "h.sie"
-    p.write_bytes(_sie_block(0, xml.encode()) + _sie_block(2, np.arange(8, dtype="<i2").tobytes()))
+    p.write_bytes(_sie_block(0, xml.encode()) + _sie_block(2, _SIE_DATA))
     return p
 
 
@@ -263,17 +265,32 @@ def test_sie_hostile_expression_is_a_format_error(tmp_path: Path, expr: str, mat
         load(_sie(tmp_path, expr))
 
 
-@pytest.mark.parametrize("expr", ["{1 << 99999999999}", "{1 << -1}", "{(0 - 1) | 99999999999999999999.0}", "{5 & 3}"])
+@pytest.mark.parametrize("expr", ["{1 &lt;&lt; 99999999999}", "{1 &lt;&lt; -1}", "{(0 - 1) | 99999999999999999999.0}",
+                                  "{5 &amp; 3}"])
 def test_sie_bitwise_operators_never_build_giant_integers(tmp_path: Path, expr: str) -> None:
     """``1 << 10**11`` was a 12-GB Python integer (a hang, then MemoryError); now NaN, or the value."""
     t0 = time.perf_counter()
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            load(_sie(tmp_path, expr))
-    except VibkitError:
-        pass
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert load(_sie(tmp_path, expr)).channel("GB_Z").n_samples == 8
     assert time.perf_counter() - t0 < 5
+
+
+def test_the_hostile_sie_template_reads(tmp_path: Path) -> None:
+    """The template the hostile cases edit is a valid file: GB_Z, 8 samples at 100 Hz."""
+    ch = load(_sie(tmp_path, "{$v0 + 1}")).channel("GB_Z")
+    assert ch.fs == 100.0 and list(ch.values) == list(range(8))
+
+
+@pytest.mark.parametrize("op", ['<read var="p" octets="{1 / 0}" type="raw"/>',
+                                '<seek offset="{1 &lt;&lt; 99999}" from="current"/>'])
+def test_sie_decoder_computing_nan_lengths_is_a_format_error(tmp_path: Path, op: str) -> None:
+    """int(nan) was a ValueError out of the decoder (x / 0 is NaN in the decoder language)."""
+    p = tmp_path / "h.sie"
+    xml = _SIE_XML.replace('<set var="x" value="EXPR"/>', op)
+    p.write_bytes(_sie_block(0, xml.encode()) + _sie_block(2, _SIE_DATA))
+    with pytest.raises(FormatError, match=r"decoder computes a (raw read length|seek offset) of nan"):
+        load(p)
 
 
 def test_sie_xml_nested_100000_deep_is_a_format_error(tmp_path: Path) -> None:

@@ -661,13 +661,19 @@ class _Machine:
                 f"{self.where}: decoder does not terminate on a {len(self.buf)}-byte payload"
             )
 
+    def _int(self, value: float, what: str) -> int:
+        """A computed length/offset as an int; NaN or inf (``{$x / 0}``, ``{1 << 99}``) is an error."""
+        if not math.isfinite(value):
+            raise FormatError(f"{self.where}: decoder computes a {what} of {value!r}")
+        return int(value)
+
     def _exec(self, ops: tuple) -> None:
         env = self.env
         for op in ops:
             self._tick()
             if isinstance(op, _Read):
                 if op.dtype is None:
-                    n = int(op.octets(env))  # type: ignore[misc]
+                    n = self._int(op.octets(env), "raw read length")  # type: ignore[misc]
                     if n < 0 or self.pos + n > len(self.buf):
                         raise _EndOfData
                     val: Any = self.buf[self.pos : self.pos + n]
@@ -691,7 +697,7 @@ class _Machine:
             elif isinstance(op, _Set):
                 env[op.var] = op.value(env)
             elif isinstance(op, _Seek):
-                off = int(op.offset(env))
+                off = self._int(op.offset(env), "seek offset")
                 base = {"start": 0, "current": self.pos, "end": len(self.buf)}[op.whence]
                 self.pos = min(max(0, base + off), len(self.buf))
             elif isinstance(op, _If):
