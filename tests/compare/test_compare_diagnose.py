@@ -59,20 +59,21 @@ def test_injected_effect_is_named_first_and_fitted(base_config, case) -> None:
 @pytest.mark.parametrize("p", [0.2, 0.35])
 def test_broad_mode_below_the_line_level_is_located_as_a_hump_and_fitted(base_config, p) -> None:
     """A well-damped mode (zeta 0.05, 110 Hz half-power band) a few dB over the broadband: no column of the
-    maps stands out, the hump search finds it; frequency, damping and participation come back. The toy's
-    broadband is exact, so the comparison is run without its broadband allowance (transfer_octaves=0)."""
+    maps stands out; the structure stage finds it as a resonance of the measurement that the model lacks (a
+    peak of the measured over the model's line-free level); frequency, damping and participation come back.
+    The toy's broadband is exact, so the comparison is run without its broadband allowance (transfer_octaves=0)."""
     truth = base_config.replace(modes=(*base_config.modes, ModeSpec("x", 1100.0, 0.05, {"GB_Z": p, "GB_Y": 0.6 * p})))
     rec = toy_recording(truth, fs=10_000.0)
     res = _diag(rec, base_config, transfer_octaves=0.0)
-    assert res.components[0].width_hz > 0 and res.components[0].kind == "frequency"
     first = res.findings[0]
+    assert first.component.width_hz > 0 and first.component.kind == "frequency"
     assert first.physics == "structural_mode", first.evidence
     par = dict(first.parameters)
     assert par["freq_hz"] == pytest.approx(1100.0, rel=0.02)
     assert par["damping_ratio"] == pytest.approx(0.05, abs=0.01)
     assert par["participation"]["GB_Z"] == pytest.approx(p, rel=0.15)
     assert first.local_misfit_after < 0.1 * first.local_misfit_before
-    assert res.to_json()["findings"][0]["location"]["width_hz"] == res.components[0].width_hz > 0
+    assert res.to_json()["findings"][0]["location"]["width_hz"] == first.component.width_hz > 0
 
 
 def test_explained_recording_gives_no_finding_with_an_exact_broadband(base_config) -> None:

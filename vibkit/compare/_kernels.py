@@ -209,3 +209,31 @@ def relative_percentile_filter(power: NDArray, axis_values: NDArray, octaves: fl
             out[b, cols] = pf[cols]
     out[~np.isfinite(x)] = np.nan
     return out
+
+
+def usable_top_hz(values: NDArray, fs: float, nperseg: int, *, drop_db: float = 20.0,
+                  max_frames: int = 2000) -> float:
+    """Top of a channel's usable band: 0.45 fs, or lower where its anti-alias filter's roll-off shows.
+
+    The level is the median over the record's Hann frames of each frequency's power (a line swept by a run-up
+    is in a few frames only; the filter acts on all), smoothed by a running median over 1/12 octave of 0.3 fs
+    (fixed lines removed). The roll-off is where that level falls `drop_db` below its median over 0.1-0.3 fs
+    and stays below it up to 0.45 fs; it is looked for above 0.2 fs only (below that a falling spectrum is
+    the structure's, not the filter's).
+    """
+    top = 0.45 * fs
+    x = np.asarray(values, dtype=np.float64)
+    if x.size < 4 * nperseg or not np.isfinite(x).all():
+        return top
+    hop = max(nperseg // 2, (x.size - nperseg) // max_frames + 1)
+    p, _ = frame_psd(x, fs, nperseg, hop)
+    f = np.fft.rfftfreq(nperseg, 1.0 / fs)
+    lv = 10 * np.log10(np.maximum(np.median(p, axis=0), np.finfo(np.float32).tiny))
+    half = max(1, round(0.06 * 0.3 * fs / (f[1] - f[0])))
+    lv = ndimage.median_filter(lv, size=2 * half + 1, mode="nearest")
+    mid = (f >= 0.1 * fs) & (f <= 0.3 * fs)
+    below = lv < float(np.median(lv[mid])) - drop_db
+    idx = np.flatnonzero((f >= 0.2 * fs) & (f <= top))
+    # the lowest frequency from which every bin up to the top stays below
+    tail = np.flip(np.cumprod(np.flip(below[idx]).astype(np.int64))).astype(bool)
+    return float(f[idx][int(np.argmax(tail))]) if tail.any() else top

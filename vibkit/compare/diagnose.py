@@ -28,8 +28,9 @@ from ..recording import Recording
 from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
-from .naming import candidates_for, order_scale, torque_candidates
+from .naming import Candidate, candidates_for, order_scale, torque_candidates
 from .overlay import Comparison, Simulator, compare, recompare, response_channels
+from .structure import Feature, locate_structure
 from .transfer import with_reference
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -86,6 +87,7 @@ class DiagnosisResult:
     n_simulations: int
     params: Mapping[str, object] = field(default_factory=dict)
     calibration: Calibration | None = None  # the levels of every term refitted after the last finding
+    features: tuple[Feature, ...] = ()  # the measured lines and resonances of the first comparison, and what explains each
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
@@ -102,6 +104,7 @@ class DiagnosisResult:
                 "unexplained": [m.describe() for m in self.unexplained], "n_simulations": self.n_simulations,
                 "calibration": self.calibration.to_json() if self.calibration is not None else None,
                 "recordings": [c.source for c in self.before],
+                "structure": [f.to_json() for f in self.features],
                 "reference": list(self.params.get("reference", ()))}
 
     @property
@@ -212,11 +215,15 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     before, mis0, n = run(config)
     n_sims += n
     first_components = locate(before, alpha=alpha)
+    first_structure = locate_structure(before, config, alpha=alpha)
     cfg, cur, mis = config, before, mis0
     findings: list[Finding] = []
     handled: list[MismatchComponent] = []
     for _ in range(max_terms):
-        comps = first_components if cur is before else locate(cur, alpha=alpha)
+        # structure before level: the components are the measured lines and resonances the model lacks
+        # (vibkit.compare.structure), whatever the level error around them; the level ridges of `locate` are
+        # reported as unexplained, never named (a model's transfer paths are off by 5-20 dB)
+        comps, _feats = first_structure if cur is before else locate_structure(cur, cfg, alpha=alpha)
         scale = order_scale(cur)
         queue = []
         tq = torque_candidates(cfg, cur)  # evidence across recordings at different torques comes first
@@ -228,6 +235,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             cands = candidates_for(comp, cfg, cur, scale=scale, context=comps)
             if cands:
                 queue.append((comp, cands))
+        queue = _one_polygon(queue)
         if not queue:
             break
         accepted = None
@@ -305,10 +313,33 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     left = locate(cur, alpha=alpha) if cur is not before else first_components
     unexplained = tuple(m for m in left if m.sign == "excess")
     return DiagnosisResult(tuple(findings), mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
+                           features=tuple(first_structure[1]),
                            params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha,
                                        min_improvement=min_improvement, calibrate_levels=calibrate_levels,
                                        reference=tuple(sorted({t.reference for t in config.transfer if t.reference})),
                                        **compare_options), calibration=cal)
+
+
+def _one_polygon(queue: list[tuple[MismatchComponent, list[Candidate]]]) -> list[tuple[MismatchComponent, list[Candidate]]]:
+    """The components whose first candidate is a polygon order become one candidate with all their orders.
+
+    A worn wheel is one physical effect with a spectrum of orders (the vocabulary's ``orders`` is a list):
+    each order line the model lacks is a line of the same polygon, fitted together, each order with its
+    own amplitude. The strongest component carries the term.
+    """
+    poly = [(i, comp, cands) for i, (comp, cands) in enumerate(queue)
+            if cands[0].physics == "wheel_polygonization" and len(cands[0].parameters["orders"]) == 1]
+    if len(poly) < 2:
+        return queue
+    orders = sorted({int(c[0].parameters["orders"][0]) for _, _, c in poly})
+    i0, comp0, cands0 = poly[0]
+    first = cands0[0]
+    evidence = (first.evidence + "; one polygon with the other integer order lines the model lacks: orders "
+                + ", ".join(str(o) for o in orders))
+    merged = Candidate(first.physics, {**dict(first.parameters), "orders": orders}, evidence, comp0, first.rank)
+    drop = {i for i, _, _ in poly[1:]}
+    return [(comp, [merged, *cands[1:]]) if i == i0 else (comp, cands)
+            for i, (comp, cands) in enumerate(queue) if i not in drop]
 
 
 def _misfit(comparisons: Sequence[Comparison]) -> float:

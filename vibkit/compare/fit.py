@@ -81,16 +81,23 @@ def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
     ex = config.excitations
     ph = cand.physics
     if ph == "wheel_polygonization":
-        n = int(p["orders"][0])
-        a = float(value if value is not None else _model_default_polygon_mm())
+        # one wheel, one term: every polygon order the candidate names, each with its amplitude (`value`: one
+        # for all, or one per order)
+        orders = [int(o) for o in p["orders"]]
+        if value is None:
+            new_amps = [_model_default_polygon_mm()] * len(orders)
+        elif np.ndim(value) == 0:
+            new_amps = [float(value)] * len(orders)
+        else:
+            new_amps = [float(v) for v in value]
         amps = ex.polygon_amplitudes_mm
         if amps is None and ex.polygon_orders:
             amps = (_model_default_polygon_mm(),) * len(ex.polygon_orders)
         phases = ex.polygon_phases_rad
         cfg = config.with_excitations(
-            polygon_orders=(*ex.polygon_orders, n), polygon_amplitudes_mm=(*(amps or ()), a),
-            polygon_phases_rad=None if phases is None else (*phases, 0.0))
-        return cfg, {"orders": [n], "amplitudes_mm": [round(a, 5)]}
+            polygon_orders=(*ex.polygon_orders, *orders), polygon_amplitudes_mm=(*(amps or ()), *new_amps),
+            polygon_phases_rad=None if phases is None else (*phases, *([0.0] * len(orders))))
+        return cfg, {"orders": orders, "amplitudes_mm": [round(a, 5) for a in new_amps]}
     if ph == "gear_eccentricity":
         am = float(min(value if value is not None else 0.1, 0.9))
         ecc = (*tuple(e for e in ex.eccentricity if e.shaft != p["shaft"]), Eccentricity(p["shaft"], am=am, pm=0.0))
@@ -455,7 +462,29 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
             log.info("structural_mode at %.1f Hz: damping ratio %.2f at the fit's bound: not a resonance",
                      comp.frequency_hz, float(par["damping_ratio"]))
             rejected, mis = "no resonance shape", math.inf
-    elif ph in ("wheel_polygonization", "gear_eccentricity", "motor_torque_ripple", "mesh_harmonics"):
+    elif ph == "wheel_polygonization":
+        # the amplitude of each order from its own least-squares level ratio (median channel, and the channel
+        # asking least); the refit decides
+        cfg1, par1 = apply_term(config, cand, None, mode)
+        cmp1, mis1, n = run(cfg1)
+        n_sims += n
+        best = (cfg1, par1, cmp1, mis1)
+        a0 = [float(a) for a in par1["amplitudes_mm"]]
+        ratios = [component_ratio(dataclasses.replace(comp, order=float(o)), before, cmp1) for o in par1["orders"]]
+        tried: list[list[float]] = []
+        for pick in (np.median, np.min):
+            amps = [a * math.sqrt(min(max(float(pick(list(r.values()))), 1e-4), 1e4)) if r else a
+                    for a, r in zip(a0, ratios, strict=True)]
+            if all(abs(math.log(max(a1, 1e-12) / a)) <= 0.05 for a1, a in zip(amps, a0, strict=True)) or amps in tried:
+                continue
+            tried.append(amps)
+            cfg2, par2 = apply_term(config, cand, amps, mode)
+            cmp2, mis2, n = run(cfg2)
+            n_sims += n
+            if mis2 <= best[3]:
+                best = (cfg2, par2, cmp2, mis2)
+        cfg, par, cmps, mis = best
+    elif ph in ("gear_eccentricity", "motor_torque_ripple", "mesh_harmonics"):
         cfg1, par1 = apply_term(config, cand, None, mode)
         cmp1, mis1, n = run(cfg1)
         n_sims += n

@@ -255,7 +255,8 @@ def compare(rec: Recording, config: ModelConfig, *, simulation: Recording | None
     speed_bin_kmh : float
         Target width of a speed bin in km/h; bins with fewer than `min_frames` frames are merged.
     max_order : float, optional
-        Highest wheel order of the order map (default 2.5 x the mesh order, capped by the frequency range).
+        Highest wheel order of the order map (default: from the data, every order that reaches the
+        channel's usable band, below its anti-alias roll-off, at the run's 10th-percentile speed).
     revs_per_frame : int
         Wheel revolutions per frame of the order map (resolution ``1/revs_per_frame`` orders).
     alpha : float
@@ -469,10 +470,17 @@ def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, opts: 
     nperseg = _frame_len(meas.fs, frame_s)
     f_max = 0.45 * meas.fs
     drift = DRIFT_REL if speed.source != "tacho" else 0.0  # a radius error moves no tacho-referenced order
-    o_max = max_order if max_order is not None else 2.5 * mesh_order + 5
     pos = speed.wheel_hz[speed.wheel_hz > 0]
-    fw_min = max(float(np.min(pos)) if pos.size else 1.0, 0.5)
-    o_max = min(o_max, f_max / fw_min)
+    if max_order is None:
+        # the order range comes from the data: every order that reaches the channel's usable band (below the
+        # anti-alias roll-off) at the run's lower speeds (10th percentile: a run from standstill would ask for
+        # thousands of orders that only its first seconds could show)
+        f_max = K.usable_top_hz(meas.values, meas.fs, nperseg)
+        fw_lo = max(float(np.percentile(pos, 10)) if pos.size else 1.0, 0.5)
+        o_max = f_max / fw_lo
+    else:
+        fw_min = max(float(np.min(pos)) if pos.size else 1.0, 0.5)
+        o_max = min(max_order, f_max / fw_min)
     spr = int(2 ** math.ceil(math.log2(max(64.0, 2.5 * o_max))))
     n_orders = int(o_max * revs_per_frame) + 1
     pa_m, fw_a = _angle_frames(meas, speed, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders)
