@@ -164,7 +164,10 @@ def test_rpc3_infinite_header_number_is_a_format_error(tmp_path: Path) -> None:
         load(p)
 
 
-def test_tdms_channel_claiming_more_samples_than_the_file_holds(tmp_path: Path) -> None:
+def test_tdms_string_length_damaged_is_not_allocated(tmp_path: Path) -> None:
+    """The first object path's length (u32 after the 28-byte lead-in and the object count) set to
+    2**32 - 1: npTDMS's file.read(n) allocated 4 GiB (the fuzzer's 4096 MiB peak); now the read is
+    clamped to the file and the garbage path is a FormatError."""
     pytest.importorskip("nptdms")
     from nptdms import ChannelObject, TdmsWriter
 
@@ -172,13 +175,38 @@ def test_tdms_channel_claiming_more_samples_than_the_file_holds(tmp_path: Path) 
     with TdmsWriter(str(p)) as w:
         w.write_segment([ChannelObject("rig", "GB_Z", np.ones(500), properties={"wf_increment": 1e-3})])
     raw = bytearray(p.read_bytes())
-    i = raw.index(struct.pack("<Q", 500))  # the raw data index: number of values (u64)
-    raw[i:i + 8] = struct.pack("<Q", 2**36)
+    raw[32:36] = b"\xff\xff\xff\xff"
     p.write_bytes(bytes(raw))
     err = []
     peak = _peak_mib(lambda: err.append(pytest.raises(FormatError, load, p).value))
-    assert peak < 8  # before: npTDMS np.zeros(2**36 * 8 bytes) -> 512 GiB
-    assert "not a readable TDMS file" in str(err[0])
+    assert peak < 8
+    assert "not a readable TDMS file" in str(err[0]) or "holds no channels" in str(err[0])
+
+
+def test_tdms_channel_claiming_more_samples_than_the_file_holds(tmp_path: Path) -> None:
+    """A raw data index claiming 2**36 values: no 512 GiB allocation (npTDMS reads the last segment
+    to the end of the file, or vibkit refuses the claim)."""
+    pytest.importorskip("nptdms")
+    from nptdms import ChannelObject, TdmsWriter
+
+    p = tmp_path / "a.tdms"
+    with TdmsWriter(str(p)) as w:
+        w.write_segment([ChannelObject("rig", "GB_Z", np.ones(500), properties={"wf_increment": 1e-3})])
+        w.write_segment([ChannelObject("rig", "GB_Z", np.ones(500), properties={"wf_increment": 1e-3})])
+    raw = bytearray(p.read_bytes())
+    i = raw.index(struct.pack("<Q", 500))  # the first segment's raw data index: number of values (u64)
+    raw[i:i + 8] = struct.pack("<Q", 2**36)
+    p.write_bytes(bytes(raw))
+
+    def go() -> None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                load(p)
+            except FormatError:
+                pass
+
+    assert _peak_mib(go) < 8
 
 
 def test_tdms_cut_anywhere_is_a_format_error(tmp_path: Path) -> None:
@@ -194,6 +222,23 @@ def test_tdms_cut_anywhere_is_a_format_error(tmp_path: Path) -> None:
         p.write_bytes(whole[:n])
         with pytest.raises(FormatError, match=r"a.tdms: (not a readable TDMS file|TDMS file holds no channels)"):
             load(p)
+
+
+def test_tdms_cut_in_the_samples_reads_what_is_there_with_one_warning(tmp_path: Path,
+                                                                     capfd: pytest.CaptureFixture[str]) -> None:
+    """npTDMS logs its own lines on stderr for a cut last segment; vibkit says it once, as a warning."""
+    pytest.importorskip("nptdms")
+    from nptdms import ChannelObject, TdmsWriter
+
+    p = tmp_path / "a.tdms"
+    with TdmsWriter(str(p)) as w:
+        w.write_segment([ChannelObject("rig", "GB_Z", np.ones(500), properties={"wf_increment": 1e-3,
+                                                                                  "unit_string": "V"})])
+    p.write_bytes(p.read_bytes()[:-100])
+    with pytest.warns(UserWarning, match=r"a.tdms: npTDMS: Last segment of file has less data than expected"):
+        ch = load(p).channel("GB_Z")
+    assert 0 < ch.n_samples < 500
+    assert "nptdms" not in capfd.readouterr().err
 
 
 def test_uff58b_num_pts_1e12_is_an_error_before_reading(tmp_path: Path) -> None:

@@ -3,7 +3,7 @@
 ``FileIO.read(n)`` / ``BufferedReader.read(n)`` allocate `n` bytes before reading, so a length
 field damaged into 2**40 makes a parser allocate a terabyte before it finds the file is short.
 Third-party parsers (npTDMS) get this file instead of a path: a read is clamped to the bytes left,
-a seek outside the file raises ``ValueError``.
+a seek before the start raises ``ValueError``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,9 @@ class BoundedFile(io.FileIO):
         return super().read(left if n is None or n < 0 or n > left else n)
 
     def seek(self, offset: int, whence: int = 0) -> int:
+        # past the end is allowed (a parser may look for the next segment there and find nothing);
+        # before the start is not
         target = offset if whence == 0 else (self.tell() + offset if whence == 1 else self.size + offset)
-        if not 0 <= target <= self.size:
-            raise ValueError(f"seek to byte {target} outside the file ({self.size} bytes)")
+        if target < 0:
+            raise ValueError(f"seek to byte {target}, before the start of the file")
         return super().seek(target)

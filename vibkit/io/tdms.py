@@ -8,9 +8,12 @@ when the name is unique in the file, else ``group/channel``. Properties are kept
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import struct
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +47,34 @@ def _iso(value: object) -> str:
     return str(value)
 
 
+class _Collect(logging.Handler):
+    def __init__(self, into: list[str]) -> None:
+        super().__init__(logging.WARNING)
+        self.into = into
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.into.append(record.getMessage())
+
+
+@contextlib.contextmanager
+def _nptdms_log() -> Iterator[list[str]]:
+    """npTDMS's own warnings (a cut last segment...) collected instead of logged line by line."""
+    said: list[str] = []
+    handler = _Collect(said)
+    # npTDMS gives each of its module loggers a handler of its own: swap them all for the collector
+    logs = [logging.getLogger(n) for n in list(logging.root.manager.loggerDict) if n.split(".")[0] == "nptdms"]
+    saved = [(log, log.handlers, log.propagate) for log in logs]
+    for log in logs:
+        log.handlers = [handler]
+        log.propagate = False
+    try:
+        yield said
+    finally:
+        for log, handlers, propagate in saved:
+            log.handlers = handlers
+            log.propagate = propagate
+
+
 def read(path: str | Path) -> Recording:
     """Read every waveform channel of a TDMS file.
 
@@ -71,7 +102,7 @@ def read(path: str | Path) -> Recording:
         fh = BoundedFile(path)
     except OSError as exc:
         raise FormatError(f"{where}: cannot be opened ({exc.strerror})") from None
-    with fh:
+    with fh, _nptdms_log() as said:
         try:
             # metadata first: the channel lengths the segments claim are checked against the file's
             # size before npTDMS allocates them (TDMS stores samples uncompressed)
@@ -90,6 +121,9 @@ def read(path: str | Path) -> Recording:
             raise FormatError(f"{where}: not a readable TDMS file ({type(exc).__name__}: {exc})") from None
     if not entries:
         raise FormatError(f"{where}: TDMS file holds no channels")
+    if said:  # npTDMS read a cut or inconsistent segment as far as it could: one warning, not its log lines
+        warnings.warn(f"{where}: npTDMS: {said[0]}" + (f" (and {len(said) - 1} more)" if len(said) > 1 else ""),
+                      UserWarning, stacklevel=2)
     counts: dict[str, int] = {}
     for _, c in entries:
         counts[c.name] = counts.get(c.name, 0) + 1
