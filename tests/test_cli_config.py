@@ -53,7 +53,7 @@ def test_orders_uses_the_config_beside_the_recording_and_says_so(capsys: pytest.
 
 def test_a_coarse_speed_channel_beside_a_tacho_like_channel_is_warned(alone: Path,
                                                                       capsys: pytest.CaptureFixture[str]) -> None:
-    rc, out, err = run(capsys, "orders", alone, "--channel", "GB_Z", "--json")
+    rc, _, err = run(capsys, "orders", alone, "--channel", "GB_Z", "--json")
     assert rc == 0, err
     lines = err.splitlines()
     assert lines[0] == ("vibkit orders: no config: the seed gearbox's pinion_teeth = 35, gear_teeth = 85, "

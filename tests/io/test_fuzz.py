@@ -40,6 +40,20 @@ def _peak_mib(fn) -> float:
     return peak / 2**20
 
 
+def _raises_within(mib: float, exc: type[Exception], fn, *args: object) -> str:
+    """`fn(*args)` raises `exc` with a tracemalloc peak under `mib` MiB; its message."""
+    got: list[str] = []
+
+    def go() -> None:
+        with pytest.raises(exc) as e:
+            fn(*args)
+        got.append(str(e.value))
+
+    peak = _peak_mib(go)
+    assert peak < mib, f"peak {peak:.0f} MiB"
+    return got[0]
+
+
 def _rec() -> Recording:
     t = np.arange(4000) / 2000.0
     return Recording((Channel("GB_Z", (2.0 * np.sin(2 * np.pi * 50 * t)).astype(np.float32), 2000.0, "m/s^2"),
@@ -133,10 +147,8 @@ def test_mcap_n_samples_damaged_does_not_allocate_it(tmp_path: Path) -> None:
     with S.McapStore(p) as st:
         info = dataclasses.replace(st.info("GB_Z"), n_samples=10**12)
         st._by_name = {**st._by_name, "GB_Z": info}
-        err = []
-        peak = _peak_mib(lambda: err.append(pytest.raises(FormatError, st.read_channel, "GB_Z").value))
-    assert peak < 8
-    assert "channel 'GB_Z': samples missing from index 4000 (4000 of 1000000000000 found)" in str(err[0])
+        msg = _raises_within(8, FormatError, st.read_channel, "GB_Z")
+    assert "channel 'GB_Z': samples missing from index 4000 (4000 of 1000000000000 found)" in msg
 
 
 def test_mcap_zstd_frame_claiming_a_huge_size_is_decompressed_by_what_it_holds() -> None:
@@ -177,10 +189,8 @@ def test_tdms_string_length_damaged_is_not_allocated(tmp_path: Path) -> None:
     raw = bytearray(p.read_bytes())
     raw[32:36] = b"\xff\xff\xff\xff"
     p.write_bytes(bytes(raw))
-    err = []
-    peak = _peak_mib(lambda: err.append(pytest.raises(FormatError, load, p).value))
-    assert peak < 8
-    assert "not a readable TDMS file" in str(err[0]) or "holds no channels" in str(err[0])
+    msg = _raises_within(8, FormatError, load, p)
+    assert "not a readable TDMS file" in msg or "holds no channels" in msg
 
 
 def test_tdms_channel_claiming_more_samples_than_the_file_holds(tmp_path: Path) -> None:
@@ -249,9 +259,8 @@ def test_uff58b_num_pts_1e12_is_an_error_before_reading(tmp_path: Path) -> None:
     n = b"%10d" % 4000
     assert n in raw
     p.write_bytes(raw.replace(n, b"1000000000000"[:10].rjust(10), 1))
-    err = []
-    peak = _peak_mib(lambda: err.append(pytest.raises(FormatError, load, p).value))
-    assert peak < 16 and "num_pts" in str(err[0]) or "cannot be read" in str(err[0])
+    msg = _raises_within(16, FormatError, load, p)
+    assert "num_pts=1000000000" in msg
 
 
 # -- hostile content --------------------------------------------------------------------------
@@ -351,8 +360,8 @@ def test_uff_ascii_header_claiming_1e12_samples(tmp_path: Path) -> None:
     n = b"%10d" % 4000
     p.write_bytes(raw.replace(n, b"%10d" % 999999999, 1))
     t0 = time.perf_counter()
-    peak = _peak_mib(lambda: pytest.raises(FormatError, load, p))
-    assert peak < 64 and time.perf_counter() - t0 < 10
+    _raises_within(64, FormatError, load, p)
+    assert time.perf_counter() - t0 < 10
 
 
 def test_csv_header_claiming_1e12_samples_or_a_zero_interval(tmp_path: Path) -> None:
