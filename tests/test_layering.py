@@ -48,3 +48,24 @@ def test_only_cli_prints() -> None:
             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print":
                 bad.append(f"{path.relative_to(PKG)}:{node.lineno}")
     assert not bad, f"print() outside vibkit/cli: {bad}"
+
+
+def test_compare_stages_import_one_way() -> None:
+    """vibkit.compare is a pipeline of stages: no module imports one that imports it back (function-level
+    imports included, which hide a circle from Python but not from a reader)."""
+    stage = PKG / "compare"
+    graph = {p.stem: {m.rsplit(".", 1)[-1] for m in _imports(p) if m.startswith("vibkit.compare.")}
+             for p in stage.glob("*.py") if p.stem != "__init__"}
+    state: dict[str, int] = {}
+
+    def visit(n: str, path: tuple[str, ...]) -> None:
+        if state.get(n) == 2:
+            return
+        assert state.get(n) != 1, f"import circle: {' -> '.join((*path, n))}"
+        state[n] = 1
+        for m in sorted(graph.get(n, ())):
+            visit(m, (*path, n))
+        state[n] = 2
+
+    for n in sorted(graph):
+        visit(n, ())

@@ -186,7 +186,7 @@ def _signs_and_magnitudes(misfit: Callable[[np.ndarray], float],
 
 def participations(config: ModelConfig, channels: Sequence[str]) -> dict[tuple[int, str], float]:
     """{(mode index, channel): participation} where the mode moves the channel (not 0)."""
-    from .fit import default_participation
+    from .terms import default_participation
 
     phi = {(j, ch): float(m.participation.get(ch, default_participation(config, ch)))
            for j, m in enumerate(config.modes) for ch in channels}
@@ -212,9 +212,8 @@ def _significant(r: float | None) -> bool:
 def _update_lines(config: ModelConfig, comparisons: Sequence[Comparison], _run: Run,
                   _origin: Mapping[tuple[int, str], float]) -> tuple[ModelConfig, list[dict[str, Any]], int]:
     """One least-squares step of every listed line's amplitude from the median ratio over its order column."""
-    from ..model.components import DEFAULT_POLYGON_MM
     from ..model.params import model_params
-    from .fit import SEED002_RIPPLE, _model_te1_um
+    from .terms import DEFAULT_POLYGON_MM, SEED002_RIPPLE, model_te1_um
 
     dt, ex = config.drivetrain, config.excitations
     changes: list[dict[str, Any]] = []
@@ -232,7 +231,7 @@ def _update_lines(config: ModelConfig, comparisons: Sequence[Comparison], _run: 
             repl[amp_key] = tuple(round(v, 6) for v in new)
 
     if ex.mesh_harmonics:
-        te1 = _model_te1_um(config)
+        te1 = model_te1_um(config)
         cur = ex.mesh_amplitudes or tuple(te1 / h**2 for h in ex.mesh_harmonics)
         lines("mesh_harmonics", "mesh_amplitudes", [h * dt.gear_teeth for h in ex.mesh_harmonics], cur,
               lambda k: f"h{ex.mesh_harmonics[k]}")

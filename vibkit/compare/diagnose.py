@@ -1,14 +1,17 @@
 """The greedy diagnosis: compare, locate, name, add the term, refit, look again.
 
 Loop (docs/diagnose.md): compare every recording with the model driven by its own speed; locate the
-mismatch components; for the strongest component that has candidates, fit each candidate physics
-and keep the one that lowers the misfit most (the others are named in the evidence as ruled out);
-a term is accepted only when it explains its component (the misfit over the component's own cells
-falls by at least a quarter) and the whole misfit falls by 2 % (by any amount when the term takes
-3/4 of the component's own misfit away, or for torque_dependent_stiffness). Stop when no
-significant component with a candidate remains, after `max_terms` terms, or when the simulation
-budget is spent. Last, the levels of every term (line amplitudes, mode participation per channel)
-are refitted (vibkit.compare.calibrate).
+mismatch components by structure (vibkit.compare.structure: the lines and resonances the measurement
+has and the model lacks, and a resonance that moves with torque across runs); for the strongest
+component that has candidates, fit each candidate physics and judge it by the one acceptance rule
+(vibkit.compare.acceptance: the component is no longer located, its cells improve by more than the
+term's parameters can, the misfit falls); the others are named in the evidence as ruled out. Stop
+when no component with a candidate remains, after `max_terms` terms, or when the simulation budget is
+spent. Last, the levels of every term (line amplitudes, mode participation per channel) are refitted
+(vibkit.compare.calibrate).
+
+The stages import one way: _kernels, terms -> overlay -> mismatch -> naming -> structure ->
+acceptance -> calibrate -> fit -> transfer -> diagnose.
 """
 
 from __future__ import annotations
@@ -25,23 +28,22 @@ from ..config import ModelConfig, dumps_config
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Recording
+from .acceptance import Verdict, judge, local_misfit
 from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
 from .naming import Candidate, candidates_for, order_scale, torque_candidates
-from .overlay import Comparison, Simulator, compare, recompare, response_channels
-from .structure import Feature, locate_structure
+from .overlay import Comparison, Simulator, check_recordings, compare, recompare
+from .structure import Feature, locate_structure, located_at
 from .transfer import with_reference
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["DiagnosisResult", "Finding", "check_recordings", "diagnose", "local_misfit"]
+__all__ = ["DiagnosisResult", "Finding", "check_recordings", "diagnose", "local_misfit"]  # the last two re-exported
 
 log = logging.getLogger(__name__)
 
-LOCAL_DROP = 0.75  # a term explains its component when the component's own misfit falls to at most this fraction
-EXPLAINED = 0.75  # a term that takes 3/4 of its component's own misfit away needs no 2 % drop of the whole misfit
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -119,27 +121,8 @@ class DiagnosisResult:
                               **{f"param_{k}": v for k, v in f.parameters.items()}} for f in self.findings])
 
 
-def check_recordings(recordings: Sequence[Recording], config: ModelConfig) -> None:
-    """Recordings diagnosed together must share drivetrain and sample rates and hold the response channels."""
-    if not recordings:
-        raise ParameterError("diagnose needs at least one recording")
-    names = [str(r.source_name or f"recording #{i + 1}") for i, r in enumerate(recordings)]
-    for r in recordings:
-        response_channels(r, config)
-    ref = recordings[0]
-    chans = response_channels(ref, config)
-    for r, n in zip(recordings[1:], names[1:], strict=True):
-        for ch in chans:
-            if abs(r[ch].fs - ref[ch].fs) > 1e-9 * ref[ch].fs:
-                raise ParameterError(f"{n}: channel {ch!r} is sampled at {r[ch].fs:g} Hz but {names[0]} at {ref[ch].fs:g} Hz; "
-                                     "recordings compared together (runs diagnosed and their references) must share sample rates")
-        d0, d1 = ref.metadata.get("drivetrain"), r.metadata.get("drivetrain")
-        if d0 is not None and d1 is not None and str(d0) != str(d1):
-            raise ParameterError(f"{n}: drivetrain {d1!r} differs from {names[0]}'s {d0!r}; diagnose recordings of one drivetrain")
-
-
 def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *, simulator: Simulator | None = None,
-             speeds: Sequence[SpeedReference] | None = None, max_terms: int = 3, max_simulations: int = 24, alpha: float = 0.01, min_improvement: float = 0.02,
+             speeds: Sequence[SpeedReference] | None = None, max_terms: int = 3, max_simulations: int = 24, alpha: float = 0.01,
              calibrate_levels: bool = True, reference: Recording | Sequence[Recording] | None = None,
              reference_config: ModelConfig | None = None, progress: Callable[[str], None] | None = None,
              **compare_options: Any) -> DiagnosisResult:
@@ -161,8 +144,6 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         Budget of simulations (each candidate fit costs one or two per recording).
     alpha : float
         False-alarm probability of a ridge per map (see :func:`locate`).
-    min_improvement : float
-        Relative misfit decrease a term must bring to be accepted.
     reference : Recording or sequence of Recording, optional
         Reference run(s) the model should explain (a control run of the same vehicle and sensors): the
         model's rail-excited transfer paths are calibrated on them first
@@ -243,7 +224,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             if n_sims + len(recs) > max_simulations:
                 break
             say(f"fitting {', '.join(c.physics for c in cands)} for {comp.describe()}")
-            results: list[FitResult] = []
+            results: list[tuple[FitResult, Verdict]] = []
             for cand in cands[:3]:
                 if n_sims + len(recs) > max_simulations:
                     break
@@ -253,46 +234,31 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
                     log.info("candidate %s failed: %s", cand.physics, exc)
                     continue
                 n_sims += res.n_simulations
-                results.append(res)
-                log.info("candidate %s %s: misfit %.3f (current %.3f), local %.2f -> %.2f", cand.physics, res.parameters,
-                         res.misfit, mis, local_misfit(comp, cur), local_misfit(comp, res.comparisons))
-            loc0 = local_misfit(comp, cur)
-            # a term is accepted when it lowers the whole misfit AND explains its own component: it must take
-            # at least a quarter of the misfit over the component's cells away (a term that only makes the
-            # component drop below significance while leaving its cells as wrong as before explains nothing)
-            # torque_dependent_stiffness is located by a resonance that moves with torque across the runs, a
-            # measured shift rather than a ridge noise could make: instead of the 2 % rule it must lower the whole
-            # misfit by any amount (its frequency shift also moves the per-channel gains, so the whole misfit
-            # follows the level errors elsewhere more than it)
-            # the whole misfit averages every cell of every channel and map and hardly sees a component that is
-            # narrow, on one channel, or a broad hump at the broadband level (below the floor-referenced signal
-            # cells): a term that takes at least EXPLAINED of its component's own misfit away needs the whole
-            # misfit lower by any amount only
-            def gain_needed(r: FitResult, comp: MismatchComponent = comp, loc0: float = loc0) -> float:
-                if r.candidate.physics == "torque_dependent_stiffness":
-                    return 0.0
-                if local_misfit(comp, r.comparisons) <= (1 - EXPLAINED) * loc0:
-                    return 0.0
-                return min_improvement
-
-            good = [r for r in results
-                    if local_misfit(comp, r.comparisons) <= LOCAL_DROP * loc0 and r.misfit < mis * (1 - gain_needed(r))]
+                # one rule for every physics (vibkit.compare.acceptance): the detector that located the component
+                # no longer finds it, its cells improve by more than the term's parameters can, the misfit falls
+                verdict = judge(comp, cand.physics, res.parameters, cur, res.comparisons, mis, res.misfit,
+                                _relocator(comp, cand, res, alpha))
+                results.append((res, verdict))
+                log.info("candidate %s %s: misfit %.3f (current %.3f), delta BIC %.1f over %d cells: %s", cand.physics,
+                         res.parameters, res.misfit, mis, verdict.delta_bic, verdict.n_cells,
+                         "accepted" if verdict.accepted else verdict.reason)
+            good = [r for r, v in results if v.accepted]
             if good:
                 # the rule's first (most specific) candidate wins unless another fits >10 % better
                 lowest = min(r.misfit for r in good)
                 best = min(good, key=lambda r: (r.misfit > lowest / 0.9, r.candidate.rank, r.misfit))
-                accepted = (comp, best, [r for r in results if r is not best])
+                accepted = (comp, best, [(r, v) for r, v in results if r is not best])
                 break
             handled.append(comp)
         if accepted is None:
             break
         comp, best, others = accepted
-        ruled = tuple((r.candidate.physics, r.misfit) for r in others)
+        ruled = tuple((r.candidate.physics, r.misfit) for r, _ in others)
         ev = best.candidate.evidence
         if ruled:
             ev += "; ruled out by refit: " + ", ".join(
-                f"{r.candidate.physics} (misfit {r.misfit:.1f})" if np.isfinite(r.misfit)
-                else f"{r.candidate.physics} ({r.rejected or 'no fit'})" for r in others)
+                f"{r.candidate.physics} (misfit {r.misfit:.1f}: {v.reason or 'fits worse'})" if np.isfinite(r.misfit)
+                else f"{r.candidate.physics} ({r.rejected or 'no fit'})" for r, v in others)
         loc_b, loc_a = local_misfit(comp, cur), local_misfit(comp, best.comparisons)
         ev += (f"; misfit {mis:.1f} -> {best.misfit:.1f} dB^2 with the term ({loc_b:.1f} -> {loc_a:.1f} dB^2 at the "
                "component itself)")
@@ -315,9 +281,16 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     return DiagnosisResult(tuple(findings), mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
                            features=tuple(first_structure[1]),
                            params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha,
-                                       min_improvement=min_improvement, calibrate_levels=calibrate_levels,
+                                       calibrate_levels=calibrate_levels,
                                        reference=tuple(sorted({t.reference for t in config.transfer if t.reference})),
                                        **compare_options), calibration=cal)
+
+
+def _relocator(comp: MismatchComponent, cand: Candidate, res: FitResult, alpha: float) -> Callable[[], bool]:
+    """The detector that located `comp`, run on the model with the fitted term: does it still find it?"""
+    if cand.physics == "torque_dependent_stiffness" and comp.z != comp.z:  # located by the torque comparison
+        return lambda: bool(torque_candidates(res.config, res.comparisons, modelled_too=True))
+    return lambda: located_at(comp, res.comparisons, res.config, alpha=alpha)
 
 
 def _one_polygon(queue: list[tuple[MismatchComponent, list[Candidate]]]) -> list[tuple[MismatchComponent, list[Candidate]]]:
@@ -353,38 +326,3 @@ def _near(a: MismatchComponent, b: MismatchComponent) -> bool:
     if a.kind == "order":
         return abs(a.order - b.order) <= 0.006 * a.order + 0.1
     return abs(a.frequency_hz - b.frequency_hz) <= max(0.01 * a.frequency_hz, 6.0)
-
-
-def local_misfit(comp: MismatchComponent, comparisons: Sequence[Comparison]) -> float:
-    """Misfit (dB^2, as in docs/diagnose.md) over the component's columns (+-2 bins) of every channel and recording."""
-    tot, n = 0.0, 0
-    for cmp in comparisons:
-        for c in cmp.channels:
-            if comp.width_hz > 0:
-                # a hump: the broadband over its window against the model's broadband (its cells lie below the
-                # floor-referenced signal cells of the misfit)
-                i = int(np.argmin(np.abs(c.frequency_hz - comp.frequency_hz)))
-                w = max(2, round(0.5 * comp.width_hz / float(c.frequency_hz[1] - c.frequency_hz[0])))
-                sl = slice(max(0, i - w), i + w + 1)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    e = 10 * np.log10(c.measured_f[:, sl]) - 10 * np.log10(c.model_f[:, sl])
-                ex = np.broadcast_to(2.0 * c.sigma_db[:, None] ** 2, e.shape)
-                ok = np.isfinite(e)
-                tot += float(np.sum(e[ok] ** 2 - ex[ok]))
-                n += int(ok.sum())
-                continue
-            if comp.kind == "order":
-                axis, pm, ps, ref, s1 = c.orders, c.measured_o, c.model_o, c.floor_o, c.sigma_db_o
-                i = int(np.argmin(np.abs(axis - comp.order)))
-            else:
-                axis, pm, ps, ref, s1 = c.frequency_hz, c.measured_f, c.model_f, c.floor_f, c.sigma_db
-                i = int(np.argmin(np.abs(axis - comp.frequency_hz)))
-            sl = slice(max(0, i - 2), i + 3)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                e = 10 * np.log10(pm[:, sl]) - 10 * np.log10(np.fmax(ps[:, sl], ref[:, sl]))
-            ex = (s1[:, None] ** 2) * np.where(ps[:, sl] > ref[:, sl], 2.0, 1.0)
-            ok = np.isfinite(e)
-            tot += float(np.sum(e[ok] ** 2 - np.broadcast_to(ex, e.shape)[ok]))
-            n += int(ok.sum())
-    return max(0.0, tot / n) if n else 0.0
-

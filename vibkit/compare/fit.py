@@ -29,16 +29,23 @@ from scipy import optimize
 
 from ..config import Eccentricity, ModelConfig, ModeSpec
 from ..errors import ParameterError
+from .acceptance import delta_bic, n_parameters
 from .mismatch import HUMP_MAX_MODEL_OVER_DB, MismatchComponent
-from .naming import Candidate, known_mode_at, model_wheelset_modes
+from .naming import Candidate, known_mode_at
 from .overlay import Comparison
+from .terms import (
+    DEFAULT_POLYGON_MM,
+    SEED002_RIPPLE,
+    default_participation,
+    model_te1_um,
+    model_wheelset_modes,
+)
 
 __all__ = ["FitResult", "apply_term", "fit_mode_shape"]
 
 log = logging.getLogger(__name__)
 ZETA_MAX = 0.25  # upper bound of a fitted damping ratio; a fit that runs into it is not a resonance
 
-SEED002_RIPPLE = {6: 0.037, 12: 0.025, 18: 0.019}  # seed 002: 6X 3.7 %, 12X 2.5 %, 18X 1.9 % of the mean torque
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -52,22 +59,6 @@ class FitResult:
     misfit: float
     n_simulations: int
     rejected: str = ""  # why the fit cannot be the term whatever its misfit (then misfit is inf)
-
-
-def _model_te1_um(config: ModelConfig) -> float:
-    """The model's transmission-error amplitude at the first mesh harmonic (um), 1.0 when unknown."""
-    try:
-        from ..model.assembly import build_model
-
-        m = build_model(config)
-        te = m.params["te_mesh_um"]
-        return float(te) if te is not None else 0.5 * float(m.quantities["fi_um"])
-    except (ImportError, KeyError, AttributeError, TypeError):
-        return 1.0
-
-
-def _model_default_polygon_mm() -> float:
-    return 0.01  # seed 000: ideal 20th polygon 0.01 mm
 
 
 def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
@@ -85,14 +76,14 @@ def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
         # for all, or one per order)
         orders = [int(o) for o in p["orders"]]
         if value is None:
-            new_amps = [_model_default_polygon_mm()] * len(orders)
+            new_amps = [DEFAULT_POLYGON_MM] * len(orders)
         elif np.ndim(value) == 0:
             new_amps = [float(value)] * len(orders)
         else:
             new_amps = [float(v) for v in value]
         amps = ex.polygon_amplitudes_mm
         if amps is None and ex.polygon_orders:
-            amps = (_model_default_polygon_mm(),) * len(ex.polygon_orders)
+            amps = (DEFAULT_POLYGON_MM,) * len(ex.polygon_orders)
         phases = ex.polygon_phases_rad
         cfg = config.with_excitations(
             polygon_orders=(*ex.polygon_orders, *orders), polygon_amplitudes_mm=(*(amps or ()), *new_amps),
@@ -106,7 +97,7 @@ def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
     if ph == "mesh_harmonics":
         h = int(p["harmonics"][0])
         amps = ex.mesh_amplitudes
-        te1 = _model_te1_um(config)
+        te1 = model_te1_um(config)
         if amps is None:
             amps = tuple(te1 / k**2 for k in ex.mesh_harmonics)
         a = float(value if value is not None else te1 / h**2)
@@ -126,7 +117,7 @@ def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
         return cfg, {"harmonic": n, "fraction": round(a, 5), "motor_slip": slip}
     if ph == "contact_loss":
         n0 = int(p["polygon_order"])
-        amps = list(ex.polygon_amplitudes_mm or (_model_default_polygon_mm(),) * len(ex.polygon_orders))
+        amps = list(ex.polygon_amplitudes_mm or (DEFAULT_POLYGON_MM,) * len(ex.polygon_orders))
         if value is not None:
             amps[ex.polygon_orders.index(n0)] = float(value)
         cfg = config.with_excitations(contact="hertz", polygon_amplitudes_mm=tuple(amps))
@@ -321,18 +312,6 @@ def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
 CONTACT_TRIAL_PARTICIPATION = 1e-3  # a contact-driven trial mode's participation (x the default direction factor)
 
 
-def default_participation(config: ModelConfig, channel: str) -> float:
-    """The model's participation of a new housing mode at `channel` (housing z 1.0, y 0.6, x 0.4; others 0)."""
-    try:
-        from ..model.assembly import sensor_for
-        from ..model.params import model_params
-
-        s = sensor_for(channel, model_params(config))
-        return {"z": 1.0, "y": 0.6, "x": 0.4}.get(s.direction, 1.0) if s.body == "housing" else 0.0
-    except (ImportError, AttributeError, KeyError):
-        return 1.0
-
-
 def component_ratio(comp: MismatchComponent, before: Sequence[Comparison], trial: Sequence[Comparison]) -> dict[str, float]:
     """Per channel: median over the component's speed bins of (Pm - P0) / (P1 - P0) at its location."""
     out: dict[str, list[float]] = {}
@@ -427,16 +406,15 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
         if mis2 <= best[3]:
             best = (cfg2, par2, cmp2, mis2)
         cfg, par, cmps, mis = best
-        from .diagnose import LOCAL_DROP, local_misfit
 
-        loc0 = local_misfit(comp, before)
-        coupled_fits = local_misfit(comp, cmps) <= LOCAL_DROP * loc0 and mis < float(np.mean([c.misfit for c in before]))
+        k = n_parameters("structural_mode", par)
+        coupled_fits = delta_bic(comp, before, cmps, k) > 0 and mis < float(np.mean([c.misfit for c in before]))
         column = comp.width_hz == 0 and cand.rank == 0 and not coupled_fits
         if column or set(comp.channels) <= {t.channel for t in config.transfer}:
             # the mode may be a housing mode the rail excites and the mesh hardly does (a mesh-driven one rings
             # where a run-up's mesh sweeps through it): the same resonance driven by the wheel-rail force alone
-            # ([[modes]] drive = "contact"); the variant that explains the component's own cells (local misfit at
-            # most 3/4), else the lower misfit, is the candidate's fit. For a column when the mode is the naming
+            # ([[modes]] drive = "contact"); the variant that explains the component's own cells (by the acceptance
+            # rule's information criterion), else the lower misfit, is the candidate's fit. For a column when the mode is the naming
             # rule's first hypothesis and the mesh-coupled mode does not fit it (the variant costs 3-4
             # simulations); for a broad hump only where the rail paths were calibrated on a reference run:
             # otherwise the model's rail-driven broadband is 10-30 dB off, and a contact-driven hump fills that
@@ -444,7 +422,7 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
             # stands out of the broadband by itself
             alt = _contact_driven(config, cand, mode, comp, before, run)
             n_sims += alt[4]
-            explains = [local_misfit(comp, c) <= LOCAL_DROP * loc0 for c in (cmps, alt[2])]
+            explains = [delta_bic(comp, before, c, k) > 0 for c in (cmps, alt[2])]
             if (explains[1] and not explains[0]) or (explains[1] == explains[0] and alt[3] < mis):
                 cfg, par, cmps, mis = alt[:4]
         known = None if cand.parameters.get("replaces") else known_mode_at(

@@ -39,7 +39,6 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any
 
 import numpy as np
 
@@ -47,6 +46,7 @@ from ..config import ModelConfig, ModeSpec
 from ..errors import VibkitError
 from .mismatch import MismatchComponent
 from .overlay import Comparison
+from .terms import model_wheelset_modes, wheelset_mode_hz
 
 __all__ = ["PHYSICS", "Candidate", "candidates_for", "order_scale", "torque_candidates", "wheelset_mode_hz"]
 
@@ -71,25 +71,6 @@ class Candidate:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "parameters", MappingProxyType(dict(self.parameters)))
-
-
-def wheelset_mode_hz(config: ModelConfig) -> tuple[float, ...]:
-    """Wheelset bending frequencies the model would add with ``wheelset_flexible`` (seed 000: 338, 381, 591 Hz)."""
-    return tuple(float(m.freq_hz) for m in model_wheelset_modes(config)) or (338.0, 381.0, 591.0)
-
-
-def model_wheelset_modes(config: ModelConfig) -> tuple[Any, ...]:
-    """The model's wheelset bending modes (``vibkit.model.params.WheelsetMode``) with `config`'s parameters.
-
-    Empty when the model's parameters cannot be read (then seed 000's FE frequencies stand in where only
-    frequencies are needed).
-    """
-    try:
-        from ..model.params import model_params
-
-        return tuple(model_params(config.with_structure(wheelset_flexible=True)).wheelset_modes or ())
-    except (ImportError, AttributeError, KeyError, TypeError, VibkitError):
-        return ()
 
 
 def order_scale(comparisons: Sequence[Comparison], *, max_rel: float = 0.01) -> float:
@@ -551,15 +532,16 @@ def _peak_hz(c_list: Sequence, f_lo: float, f_hi: float, which: str) -> float | 
     return float(f[(f >= f_lo) & (f <= f_hi)][int(np.nanargmax(mean))])
 
 
-def torque_candidates(config: ModelConfig, comparisons: Sequence[Comparison]) -> list[Candidate]:
+def torque_candidates(config: ModelConfig, comparisons: Sequence[Comparison], *,
+                      modelled_too: bool = False) -> list[Candidate]:
     """`torque_dependent_stiffness` from recordings at different mean torques (needs two or more).
 
     For every known mode, the measured resonance peak near it (+-10 %, channel-averaged spectrum) is
     located in each recording; when it moves with torque by at least two frequency cells more than
     the model's does, the stiffness depends on torque (a fixed mode cannot move).
     """
-    if config.structure.torque_dependent_stiffness:
-        return []
+    if config.structure.torque_dependent_stiffness and not modelled_too:
+        return []  # (``modelled_too``: is the shift still unexplained with the term in the model?)
     runs = [c for c in comparisons if c.mean_torque_nm is not None]
     if len({round(c.mean_torque_nm, -1) for c in runs}) < 2:
         return []

@@ -40,7 +40,8 @@ from . import _kernels as K
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["ChannelComparison", "Comparison", "Simulator", "compare", "recompare", "response_channels", "simulate_like"]
+__all__ = ["ChannelComparison", "Comparison", "Simulator", "check_recordings", "compare", "recompare", "response_channels",
+           "simulate_like"]
 
 log = logging.getLogger(__name__)
 
@@ -748,3 +749,22 @@ def _resample_like(sim: Channel, meas: Channel) -> Channel:
     fr = Fraction(meas.fs / sim.fs).limit_denominator(1000)
     y = resample_poly(sim.values, fr.numerator, fr.denominator)
     return sim.with_values(y[: meas.n_samples], fs=meas.fs)
+
+
+def check_recordings(recordings: Sequence[Recording], config: ModelConfig) -> None:
+    """Recordings diagnosed together must share drivetrain and sample rates and hold the response channels."""
+    if not recordings:
+        raise ParameterError("diagnose needs at least one recording")
+    names = [str(r.source_name or f"recording #{i + 1}") for i, r in enumerate(recordings)]
+    for r in recordings:
+        response_channels(r, config)
+    ref = recordings[0]
+    chans = response_channels(ref, config)
+    for r, n in zip(recordings[1:], names[1:], strict=True):
+        for ch in chans:
+            if abs(r[ch].fs - ref[ch].fs) > 1e-9 * ref[ch].fs:
+                raise ParameterError(f"{n}: channel {ch!r} is sampled at {r[ch].fs:g} Hz but {names[0]} at {ref[ch].fs:g} Hz; "
+                                     "recordings compared together (runs diagnosed and their references) must share sample rates")
+        d0, d1 = ref.metadata.get("drivetrain"), r.metadata.get("drivetrain")
+        if d0 is not None and d1 is not None and str(d0) != str(d1):
+            raise ParameterError(f"{n}: drivetrain {d1!r} differs from {names[0]}'s {d0!r}; diagnose recordings of one drivetrain")

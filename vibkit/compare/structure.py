@@ -44,15 +44,15 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal as _signal
 
 from ..config import ModelConfig
 from . import _kernels as K
 from .mismatch import MismatchComponent
-from .naming import NEAR_MODE_REL, model_wheelset_modes
+from .naming import NEAR_MODE_REL
 from .overlay import ChannelComparison, Comparison
+from .terms import model_wheelset_modes
 
-__all__ = ["Feature", "locate_structure", "model_resonance_at", "prominence", "structure_features"]
+__all__ = ["Feature", "locate_structure", "located_at", "prominence", "structure_features"]
 
 MODEL_Z = 3.0  # pooled Z at which the model "has" a feature (one-sided 0.13 % per column)
 LINE_SIGMAS = 3.0  # a line or resonance stands at least this many cell sigmas (of a difference) above its floor
@@ -202,7 +202,12 @@ def _maps(c: ChannelComparison) -> list[_Map]:
 
 def structure_features(comparisons: Comparison | Sequence[Comparison], config: ModelConfig | None = None, *,
                        alpha: float = 0.01) -> list[Feature]:
-    """Every significant line and resonance of the measurement, with what explains it (empty: nothing)."""
+    """Every significant line and resonance of the measurement (one per place), with what explains it (empty: nothing)."""
+    return _dedupe(_features(comparisons, config, alpha))
+
+
+def _features(comparisons: Comparison | Sequence[Comparison], config: ModelConfig | None, alpha: float) -> list[Feature]:
+    """The features of every channel and map, before one is kept per place."""
     cmps = [comparisons] if isinstance(comparisons, Comparison) else list(comparisons)
     feats: list[Feature] = []
     for cmp in cmps:
@@ -216,7 +221,7 @@ def structure_features(comparisons: Comparison | Sequence[Comparison], config: M
         for c in cmp.channels:
             for k, mp in enumerate(maps[c.channel]):
                 feats.extend(_channel_features(c, mp, [maps[o.channel][k] for o in cmp.channels], cfg, zc))
-    return _dedupe(feats)
+    return feats
 
 
 def _channel_features(c: ChannelComparison, mp: _Map, same_maps: list[_Map], config: ModelConfig,
@@ -247,8 +252,11 @@ def _channel_features(c: ChannelComparison, mp: _Map, same_maps: list[_Map], con
             h = max(1, mp.width_cols // 2)
             near = slice(max(0, p - h), p + h + 1)
             need = _min_db(mp, int(observed.sum()))
-            if not np.nanmax(mp.meas_level_prom[near], initial=-np.inf) >= need or any(
-                    np.nanmax(m.model_level_prom[near], initial=-np.inf) >= need for m in same_maps):
+            # where the channel's rail path was calibrated on a reference run ([[transfer]]) the ratio is no longer
+            # blurred by the transfer-path error, and a hump of it is a resonance whatever the measurement's shape
+            own_peak = c.channel in {t.channel for t in config.transfer} or (
+                np.nanmax(mp.meas_level_prom[near], initial=-np.inf) >= need)
+            if not own_peak or any(np.nanmax(m.model_level_prom[near], initial=-np.inf) >= need for m in same_maps):
                 continue
         else:
             width_hz = 0.0
@@ -321,14 +329,14 @@ def _model_support(mp: _Map, lo: int, hi: int) -> float:
 
 
 def _known_mode(config: ModelConfig, freq_hz: float, width_hz: float) -> str | None:
-    """A config mode within NEAR_MODE_REL (6 %) of `freq_hz` (or whose half-power band, at least `width_hz` / 2 each
-    side, holds it): a resonance there is that mode, misplaced or with another damping or participation — a
+    """A config mode within NEAR_MODE_REL (6 %) of `freq_hz` (or whose half-power band ``f (1 +- zeta)``, at least
+    `width_hz` / 2 each side, holds it): a resonance there is that mode, misplaced or with another damping or participation — a
     parameter of a term the model has, not a term it lacks."""
     modes = [(m.name, m.freq_hz, m.damping_ratio) for m in config.modes]
     if config.structure.wheelset_flexible:
         modes += [(str(m.name), float(m.freq_hz), float(m.damping_ratio)) for m in model_wheelset_modes(config)]
     near = [(abs(f - freq_hz), n) for n, f, zeta in modes
-            if abs(f - freq_hz) <= max(NEAR_MODE_REL * f, 2 * zeta * f, 0.5 * width_hz)]
+            if abs(f - freq_hz) <= max(NEAR_MODE_REL * f, zeta * f, 0.5 * width_hz)]
     return min(near)[1] if near else None
 
 
@@ -355,12 +363,14 @@ def locate_structure(comparisons: Comparison | Sequence[Comparison], config: Mod
                      alpha: float = 0.01) -> tuple[list[MismatchComponent], list[Feature]]:
     """Mismatch components from the measured features the model does not explain, strongest first; and all features."""
     cmps = [comparisons] if isinstance(comparisons, Comparison) else list(comparisons)
-    feats = structure_features(cmps, config, alpha=alpha)
+    every = _features(cmps, config, alpha)
+    feats = _dedupe(every)
     comps = []
     for f in feats:
         if f.explained_by:
             continue
-        chans = tuple(sorted({g.channel for g in feats if _same_place(f, g) and not g.explained_by} | {f.channel},
+        # every channel that shows the feature unexplained (the strongest first)
+        chans = tuple(sorted({g.channel for g in every if _same_place(f, g) and not g.explained_by} | {f.channel},
                              key=lambda n: n != f.channel))
         c = next(ch for cmp in cmps for ch in cmp.channels if ch.channel == f.channel)
         fw = f.frequency_hz / f.location if f.kind == "order" else float(np.nanmedian(c.wheel_hz))
@@ -374,23 +384,19 @@ def locate_structure(comparisons: Comparison | Sequence[Comparison], config: Mod
     return comps, feats
 
 
-def model_resonance_at(comparisons: Comparison | Sequence[Comparison], freq_hz: float, width_hz: float = 0.0) -> float:
-    """Best support (pooled Z, -inf: none) of a line or resonance of the model's own frequency maps, any channel,
-    within the half-width of `width_hz` (at least one cell) of `freq_hz`.
-
-    An excess at a place where the model has a resonance (a mode of the built-in drivetrain that the
-    config does not list, e.g. a suspension mode) is a level mismatch of that resonance, not a mode
-    the model lacks.
-    """
+def located_at(comp: MismatchComponent, comparisons: Comparison | Sequence[Comparison], config: ModelConfig, *,
+               alpha: float = 0.01) -> bool:
+    """Does the structure stage still find an unexplained feature where `comp` is (same kind, within its lobe)?"""
     cmps = [comparisons] if isinstance(comparisons, Comparison) else list(comparisons)
-    best = -np.inf
-    for cmp in cmps:
-        for c in cmp.channels:
-            df = float(c.frequency_hz[1] - c.frequency_hz[0])
-            for mp in _maps(c):
-                if mp.kind != "frequency":
-                    continue
-                half = max(1, round(0.5 * width_hz / df)) + mp.width_cols // 2
-                i = int(np.argmin(np.abs(mp.axis - freq_hz)))
-                best = max(best, _model_support(mp, max(0, i - half), i + half + 1))
-    return best
+    comps, _ = locate_structure(cmps, config, alpha=alpha)
+    c0 = cmps[0].channels[0]
+    step_o, df = float(c0.orders[1] - c0.orders[0]), float(c0.frequency_hz[1] - c0.frequency_hz[0])
+    for m in comps:
+        if m.kind != comp.kind:
+            continue
+        if comp.kind == "order" and abs(m.order - comp.order) <= 2 * step_o + c0.drift_rel * comp.order:
+            return True
+        if comp.kind == "frequency" and abs(m.frequency_hz - comp.frequency_hz) <= max(
+                0.5 * max(comp.width_hz, m.width_hz), 2 * df):
+            return True
+    return False

@@ -157,7 +157,7 @@ def with_reference(config: ModelConfig, references: Recording | Sequence[Recordi
     """
     import dataclasses
 
-    from .diagnose import check_recordings
+    from .overlay import check_recordings
 
     refs = [references] if isinstance(references, Recording) else list(references)
     rcfg = reference_config if reference_config is not None else config
