@@ -138,6 +138,21 @@ def test_mcap_chunk_length_damaged_is_a_format_error_without_allocating_it(tmp_p
     assert _peak_mib(go) < 8 and err
 
 
+def test_mcap_metadata_flipped_bit_is_found(tmp_path: Path) -> None:
+    """The fuzzer's one changed-data MCAP: a bit flipped in the 'recording' metadata record ('fuzz' ->
+    'fuZz') loaded silently (metadata records have no CRC and the summary's does not cover them);
+    their CRC now sits in a channel record of the summary."""
+    rec = Recording(_rec().channels, {"test": "fuzz"})
+    p = S.write(rec, tmp_path / "a.mcap")
+    assert load(p).metadata["test"] == "fuzz"
+    raw = bytearray(p.read_bytes())
+    i = raw.index(b"fuzz")
+    raw[i + 2] ^= 0x20
+    p.write_bytes(bytes(raw))
+    with pytest.raises(FormatError, match=r"a.mcap: corrupted metadata records \(CRC [0-9a-f]{8}, the summary says"):
+        load(p)
+
+
 def test_mcap_n_samples_damaged_does_not_allocate_it(tmp_path: Path) -> None:
     """n_samples 10**12 (the summary's CRC catches an edited file; a file written with that count
     would pass it): the blocks are gathered as read, not an np.empty of 4 TB (before: MemoryError)."""

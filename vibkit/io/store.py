@@ -79,6 +79,10 @@ _COMPRESSIONS = ("auto", "none", "lz4", "zstd")
 
 # block payload header: magic, dtype code, 3 pad bytes, first sample index, sample count, 4 pad bytes
 _HEADER = struct.Struct("<4sB3xQI4x")
+# a channel record (no messages) whose metadata "crc32" is the CRC-32 (8 hex digits) of the metadata
+# records, in file order
+METADATA_CRC_TOPIC = "/vibkit/.metadata_crc32"
+METADATA_CRC_ENCODING = "vibkit-crc32"
 _BLOCK_MAGIC = b"VKB1"
 HEADER_SIZE = _HEADER.size  # 24: samples start 8-byte aligned
 _DTYPE_CODES: dict[str, int] = {
@@ -224,6 +228,7 @@ class _McapFile:
         self._chunk_indexes: list[Any] = []
         self._attachment_indexes: list[Any] = []
         self._metadata_indexes: list[Any] = []
+        self._metadata_crc = 0  # CRC-32 of the metadata records, in file order (see finish)
         self._stats = Statistics(attachment_count=0, channel_count=0, channel_message_counts={}, chunk_count=0,
                                  message_count=0, metadata_count=0, message_start_time=0, message_end_time=0,
                                  schema_count=0)
@@ -303,6 +308,8 @@ class _McapFile:
         st.chunk_count += 1
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        import zlib
+
         from mcap.records import Metadata, MetadataIndex
 
         offset = self._fh.tell()
@@ -310,6 +317,7 @@ class _McapFile:
         self._fh.write(rec)
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
         self._stats.metadata_count += 1
+        self._metadata_crc = zlib.crc32(rec, self._metadata_crc)
 
     def add_attachment(self, *, name: str, media_type: str, path: Path, log_time: int) -> None:
         """Copy the file `path` into an attachment record in 1 MiB pieces (never whole in memory)."""
@@ -345,6 +353,18 @@ class _McapFile:
         from mcap.records import DataEnd, Footer, SummaryOffset
 
         self._pending_records.clear()  # channels without messages are in the summary
+        if self._metadata_indexes:
+            # metadata records carry no CRC of their own and the footer's CRC covers the summary
+            # only: their CRC-32 goes into the metadata of one more channel record (no messages,
+            # an encoding vibkit's reader skips), written here and repeated in the summary, whose
+            # copy the footer's CRC protects (METADATA_CRC_TOPIC; docs/mcap-schema.md)
+            from mcap.records import Channel as McapChannel
+
+            cid = len(self._channels) + 1
+            self._channels[cid] = McapChannel(id=cid, topic=METADATA_CRC_TOPIC, message_encoding=METADATA_CRC_ENCODING,
+                                              schema_id=0, metadata={"crc32": f"{self._metadata_crc:08x}"})
+            self._stats.channel_count += 1
+            self._fh.write(_record(self._channels[cid]))
         self._fh.write(_record(DataEnd(data_section_crc=0)))
         summary_start = self._fh.tell()
         groups = [(0x03, list(self._schemas.values())), (0x04, list(self._channels.values())),
@@ -1067,6 +1087,7 @@ class McapStore:
             records = {m.name: m.metadata for m in self._reader.iter_metadata()}
         except _mcap_errors() as exc:
             raise FormatError(f"{self.path}: corrupted metadata record ({exc})") from None
+        self._check_metadata_crc(summary)
         if "vibkit" not in records:
             raise FormatError(f"{self.path}: MCAP file has no 'vibkit' metadata record (not a vibkit store)")
         store = records["vibkit"]
@@ -1102,6 +1123,22 @@ class McapStore:
         infos.sort(key=lambda oi: oi[0])
         self._infos = tuple(i for _, i in infos)
         self._by_name = {i.name: i for i in self._infos}
+
+    def _check_metadata_crc(self, summary: Any) -> None:
+        """The metadata records against the CRC the summary's channel records hold (files since
+        issue 18; an older file has none and is read as before)."""
+        import zlib
+
+        said = {m.metadata.get("crc32") for m in summary.channels.values() if m.topic == METADATA_CRC_TOPIC}
+        if not said:
+            return
+        crc = 0
+        for mi in sorted(summary.metadata_indexes, key=lambda m: m.offset):
+            self._file.seek(mi.offset)
+            crc = zlib.crc32(self._file.read(mi.length), crc)
+        if said != {f"{crc:08x}"}:
+            raise FormatError(f"{self.path}: corrupted metadata records (CRC {crc:08x}, the summary says "
+                              f"{', '.join(sorted(said))})")
 
     def _check_summary_crc(self) -> None:
         """The footer's CRC over the summary section (the indexes every read relies on)."""
