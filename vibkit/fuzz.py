@@ -299,7 +299,8 @@ def fuzz_file(seed: Seed, n: int, rng: np.random.Generator, work: Path, *, time_
     detection as the CLI does.
 
     A mutated MCAP that loads must give the original recording (its CRCs and checks must catch
-    the damage); every load must stay under :func:`memory_limit`. A peak over the limit is
+    the damage); every load must stay under :func:`memory_limit` and finish within `time_limit_s`
+    or 20x the unmutated load, whichever is longer. A peak over the limit is
     measured a second time before it counts (a loader's first import of a module is not the file's
     doing).
     """
@@ -308,6 +309,9 @@ def fuzz_file(seed: Seed, n: int, rng: np.random.Generator, work: Path, *, time_
     try_load(seed.path, options=seed.options)  # warm up the imports
     base = try_load(seed.path, options=seed.options, keep=keep)
     limit = memory_limit(base.peak_bytes, len(data))
+    # a hang is a load that runs far past the unmutated one: at least `time_limit_s`, and 20x the
+    # unmutated load on a large file or a loaded machine (the 1 MB ASCII UFF takes 0.5-1.5 s)
+    time_limit_s = max(time_limit_s, 20.0 * base.seconds)
     work.mkdir(parents=True, exist_ok=True)
     out: list[Trial] = []
     t_end = time.monotonic() + budget_s if budget_s is not None else math.inf
