@@ -139,23 +139,41 @@ def test_missing_pinion_teeth_in_report(no_pinion: Path, tmp_path: Path, monkeyp
     assert "vibkit report: speed from tacho TACHO (90 pulses/rev, [channels] tacho)" in lines
 
 
-def test_demo_store_keeps_the_tacho_role(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                         capsys: pytest.CaptureFixture[str]) -> None:
-    """The demo's own ingested MCAP stores TACHO as a tacho (90 pulses/rev), as ``ingest --config`` does
-    (diagnosis and report stubbed: this is about the store)."""
+@pytest.fixture
+def quick_demo(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The demo with its diagnosis and HTML stubbed: the tests below are about its store and notes."""
     import importlib
 
     import vibkit.report.full as full
     from vibkit.config import load_config
-    from vibkit.io import load
 
     fake = types.SimpleNamespace(to_json=lambda: {"findings": []}, config_after=load_config(DEMO.with_suffix(".toml")),
                                  misfit_before=1.0, misfit_after=1.0, findings=[])
     dg = importlib.import_module("vibkit.compare.diagnose")  # the module (the package exports a function of that name)
     monkeypatch.setattr(dg, "diagnose", lambda rec, cfg, **kw: fake)
     monkeypatch.setattr(full, "write_report_html", lambda rec, cfg, **kw: "<html></html>")
+
+
+def test_demo_store_keeps_the_tacho_role(tmp_path: Path, quick_demo: None, capsys: pytest.CaptureFixture[str]) -> None:
+    """The demo's own ingested MCAP stores TACHO as a tacho (90 pulses/rev), as ``ingest --config`` does
+    (before: role 'other', so every verb run on that store fell back to the 10 Hz speed channel)."""
+    from vibkit.io import load
+
     rc, _, err = run(capsys, "demo", "--out", tmp_path / "demo")
     assert rc == 0, err
     tacho = load(tmp_path / "demo" / "demo_linetest.mcap").channel("TACHO")
     assert tacho.role == "tacho" and int(tacho.metadata["pulses_per_rev"]) == 90
     assert "vibkit demo: speed from tacho TACHO (90 pulses/rev, [channels] tacho)" in err
+
+
+def test_demo_on_another_recording_uses_the_config_beside_it(tmp_path: Path, quick_demo: None,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    src = tmp_path / "run7.uff"
+    shutil.copy(DEMO.with_suffix(".uff"), src)
+    shutil.copy(DEMO.with_suffix(".toml"), tmp_path / "run7.toml")
+    rc, _, err = run(capsys, "demo", "--recording", src, "--out", tmp_path / "demo")
+    assert rc == 0, err
+    assert f"vibkit: using config {tmp_path / 'run7.toml'} (beside the recording)" in err.splitlines()
+    from vibkit.io import load
+
+    assert load(tmp_path / "demo" / "run7.mcap").channel("TACHO").role == "tacho"

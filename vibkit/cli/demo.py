@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ..errors import ParameterError
 from ..recording import Recording
-from ._common import announce_speed, emit_json, note_defaults, progress_printer
+from ._common import announce_speed, config_beside, emit_json, note, note_defaults, progress_printer
 from .ingest import with_config_role
 
 DEMO = "demo_linetest"
@@ -35,7 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="vibkit-demo", metavar="DIR", help="output folder (default ./vibkit-demo)")
     p.add_argument("--recording", default=None, metavar="FILE",
                    help=f"another vendor file or .mcap to run the demo on (default recordings/{DEMO}.uff)")
-    p.add_argument("--config", default=None, metavar="M.toml", help=f"config (default recordings/{DEMO}.toml)")
+    p.add_argument("--config", default=None, metavar="M.toml",
+                   help=f"config (default recordings/{DEMO}.toml; with --recording, NAME.toml beside it if there is one)")
     p.set_defaults(func=run)
 
 
@@ -50,7 +51,9 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     here = recordings_dir()
     src = Path(args.recording) if args.recording else here / f"{DEMO}.uff"
-    cfg_path = Path(args.config) if args.config else (here / f"{DEMO}.toml" if not args.recording else None)
+    cfg_path = Path(args.config) if args.config else (here / f"{DEMO}.toml" if not args.recording else config_beside(src))
+    if cfg_path is not None and not args.config and args.recording:
+        note(None, f"using config {cfg_path} (beside the recording)")
     if not src.exists():
         raise ParameterError(f"{src}: demo recording not found (set VIBKIT_RECORDINGS to the recordings/ folder)")
     out = Path(args.out)
