@@ -104,7 +104,10 @@ def open_recording(path: str, fmt: str = "auto", *, fs: float | None = None) -> 
         fmt = detect_format(p) if fmt == "auto" else fmt
         rec = load(p, format=fmt, **reader_options(p, fmt, loader(fmt), fs))
     if _STATE["verb"] in _SPEED_ON_OPEN and _STATE["config"] is not None:
-        announce_speed(rec, _STATE["config"])
+        # the library picks the speed later and may do without one (a report of a strain-only
+        # recording): a recording without a usable source is left for it to judge, not refused here
+        with contextlib.suppress(ParameterError):
+            announce_speed(rec, _STATE["config"])
     return rec
 
 
