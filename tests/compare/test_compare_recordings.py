@@ -10,7 +10,8 @@ adds 5 dB over its half-power band (2.5 dB over the full band 750-910 Hz) on the
 starting model's rail-path broadband is 8-18 dB below the recording's, so only a model whose rail paths were calibrated on a control run of the same vehicle
 (control_cruise) can tell it from the model's own broadband error; with that reference it is the first
 finding (test_compare_transfer.py), and without it diagnose must invent nothing there (below).
-concealed_mode_runup is a structural_mode found without a reference.
+concealed_mode_runup and concealed_wheelset_flex were found by the level search, which the diagnosis no
+longer names (structure before level); they are strict xfails until the structure stage sees them.
 """
 
 from __future__ import annotations
@@ -79,14 +80,27 @@ def _check(physics: str, p: dict, truth: dict) -> None:
 
 WELL_BELOW = 0.75  # misfit_after at most three quarters of misfit_before
 
+# Found by level only, not by structure (docs/diagnose.md section 8): the 1432 Hz mode under the run-up's mesh
+# sweep is a 6-12 dB bump of the measured/model ratio where that ratio's own bumps are as large (robust Z 2.8);
+# the flexible wheelset's bending modes are modes the config lists, so nothing of the structure is missing
+LEVEL_ONLY = {
+    "concealed_mode_runup": "structure: the mode is a ratio bump no larger than the model's shape errors there",
+    "concealed_wheelset_flex": "structure: the bending modes are listed [[modes]]; their level at the axle box is all that differs",
+}
+
+
+def _level_only(name: str):
+    return pytest.mark.xfail(strict=True, reason=LEVEL_ONLY[name]) if name in LEVEL_ONLY else ()
+
+
 CASES = [
     pytest.param(["concealed_polygon"], id="polygon"),
     pytest.param(["concealed_eccentricity"], id="eccentricity"),
     pytest.param(["concealed_contact_loss"], id="contact_loss"),
     pytest.param(["demo_linetest"], id="demo"),
-    pytest.param(["concealed_mode_runup"], id="mode_runup"),
+    pytest.param(["concealed_mode_runup"], id="mode_runup", marks=_level_only("concealed_mode_runup")),
     pytest.param(["concealed_torque_ripple"], id="torque_ripple"),
-    pytest.param(["concealed_wheelset_flex"], id="wheelset_flex"),
+    pytest.param(["concealed_wheelset_flex"], id="wheelset_flex", marks=_level_only("concealed_wheelset_flex")),
     pytest.param(["concealed_torque_low", "concealed_torque_high"], id="torque_pair"),
 ]
 
@@ -128,8 +142,9 @@ def _scaled(rec, factor: float):
 
 
 # concealed_wheelset_flex has a speed channel only: there a radius error moves every order by 0.5 %
-@pytest.mark.parametrize("name", ["control_cruise", "concealed_eccentricity", "concealed_wheelset_flex",
-                                  "concealed_mode_runup"])
+@pytest.mark.parametrize("name", ["control_cruise", "concealed_eccentricity",
+                                  *(pytest.param(n, marks=_level_only(n)) for n in ("concealed_wheelset_flex",
+                                                                                     "concealed_mode_runup"))])
 def test_gains_x2_and_radius_error_give_no_false_finding(name) -> None:
     recs, cfg, truth = _case([name])
     base = [f.physics for f in _diagnosis((name,))[0].findings]

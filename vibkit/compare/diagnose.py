@@ -5,7 +5,7 @@ mismatch components by structure (vibkit.compare.structure: the lines and resona
 has and the model lacks, and a resonance that moves with torque across runs); for the strongest
 component that has candidates, fit each candidate physics and judge it by the one acceptance rule
 (vibkit.compare.acceptance: the component is no longer located, its cells improve by more than the
-term's parameters can, the misfit falls); the others are named in the evidence as ruled out. Stop
+term's parameters can); the others are named in the evidence as ruled out. Stop
 when no component with a candidate remains, after `max_terms` terms, or when the simulation budget is
 spent. Last, the levels of every term (line amplitudes, mode participation per channel) are refitted
 (vibkit.compare.calibrate).
@@ -216,7 +216,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             cands = candidates_for(comp, cfg, cur, scale=scale, context=comps)
             if cands:
                 queue.append((comp, cands))
-        queue = _one_polygon(queue)
+        queue = _one_polygon(queue, cfg.drivetrain.gear_teeth)
         if not queue:
             break
         accepted = None
@@ -235,7 +235,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
                     continue
                 n_sims += res.n_simulations
                 # one rule for every physics (vibkit.compare.acceptance): the detector that located the component
-                # no longer finds it, its cells improve by more than the term's parameters can, the misfit falls
+                # no longer finds it and its cells improve by more than the term's parameters can
                 verdict = judge(comp, cand.physics, res.parameters, cur, res.comparisons, mis, res.misfit,
                                 _relocator(comp, cand, res, alpha))
                 results.append((res, verdict))
@@ -293,7 +293,8 @@ def _relocator(comp: MismatchComponent, cand: Candidate, res: FitResult, alpha: 
     return lambda: located_at(comp, res.comparisons, res.config, alpha=alpha)
 
 
-def _one_polygon(queue: list[tuple[MismatchComponent, list[Candidate]]]) -> list[tuple[MismatchComponent, list[Candidate]]]:
+def _one_polygon(queue: list[tuple[MismatchComponent, list[Candidate]]],
+                 z_teeth: int) -> list[tuple[MismatchComponent, list[Candidate]]]:
     """The components whose first candidate is a polygon order become one candidate with all their orders.
 
     A worn wheel is one physical effect with a spectrum of orders (the vocabulary's ``orders`` is a list):
@@ -304,11 +305,22 @@ def _one_polygon(queue: list[tuple[MismatchComponent, list[Candidate]]]) -> list
             if cands[0].physics == "wheel_polygonization" and len(cands[0].parameters["orders"]) == 1]
     if len(poly) < 2:
         return queue
-    orders = sorted({int(c[0].parameters["orders"][0]) for _, _, c in poly})
+    # an order h Z +- N of a polygon order N is the polygon's intermodulation with the mesh (the contact force
+    # modulates the mesh force), not a polygon order of its own: it appears with N
+    orders: list[int] = []
+    mixed: list[int] = []
+    for n in sorted({int(c[0].parameters["orders"][0]) for _, _, c in poly}):
+        if any(n in (h * z_teeth - m, h * z_teeth + m) for m in orders for h in range(1, 5)):
+            mixed.append(n)
+        else:
+            orders.append(n)
     i0, comp0, cands0 = poly[0]
     first = cands0[0]
-    evidence = (first.evidence + "; one polygon with the other integer order lines the model lacks: orders "
+    evidence = (first.evidence + "; one polygon with the integer order lines the model lacks: orders "
                 + ", ".join(str(o) for o in orders))
+    if mixed:
+        evidence += (f" (the lines at {', '.join(str(o) for o in mixed)} are mesh harmonics +- these orders: the "
+                     "polygon's intermodulation with the mesh)")
     merged = Candidate(first.physics, {**dict(first.parameters), "orders": orders}, evidence, comp0, first.rank)
     drop = {i for i, _, _ in poly[1:]}
     return [(comp, [merged, *cands[1:]]) if i == i0 else (comp, cands)

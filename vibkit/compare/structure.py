@@ -275,7 +275,7 @@ def _channel_features(c: ChannelComparison, mp: _Map, same_maps: list[_Map], con
         vb = c.speed_kmh[present]
         out.append(Feature(mp.kind, mp.shape, loc, freq, width_hz, c.channel, float(z[p]),
                            float(np.mean(col[present])), mz, explained, int(present.sum()), int(observed.sum()),
-                           (float(np.nanmin(vb)), float(np.nanmax(vb))), (tol_cols + 0.5) * step))
+                           (float(np.nanmin(vb)), float(np.nanmax(vb))), 2 * tol_cols * step))
     return out
 
 
