@@ -51,3 +51,19 @@ def test_before_after_without_finding(base_config) -> None:
     assert "no finding" in ax.get_title()
     plt.close(ax.figure)
     _ = compare
+
+
+def test_structure_figure_marks_what_the_model_lacks(mode_result) -> None:
+    from vibkit.compare.structure import structure_features
+
+    cmp = mode_result.before[0]
+    feats = structure_features(cmp)
+    assert any(not f.explained_by for f in feats)  # the 733 Hz mode the model lacks
+    for kind, xlabel in (("order", "wheel order"), ("frequency", "frequency (Hz)")):
+        ax = figs.plot_structure(cmp, feats, kind=kind)
+        assert ax.get_xlabel() == xlabel and "dB" in ax.get_ylabel()
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert "measured" in labels
+        if kind == "frequency":
+            assert "the model lacks it" in labels
+        plt.close(ax.figure)

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["plot_before_after", "plot_order_cut", "plot_overlay_spectrum", "plot_residual_map", "plot_time_traces",
-           "plot_transfer"]
+__all__ = ["plot_before_after", "plot_order_cut", "plot_overlay_spectrum", "plot_residual_map", "plot_structure",
+           "plot_time_traces", "plot_transfer"]
 
 
 def _ax(ax: Any, figsize: tuple[float, float] = (8.0, 4.5)) -> Any:
@@ -189,4 +189,57 @@ def plot_transfer(config: Any, *, ax: Any = None) -> Any:
            title="Rail transfer paths calibrated on " + (", ".join(refs) if refs else "a reference run"))
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
+    return ax
+
+
+_FEATURE_STYLE = {"model": ("tab:green", "v", "explained by the model"),
+                  "mode": ("tab:blue", "v", "a mode of the config (its level or place)"),
+                  "": ("tab:red", "o", "the model lacks it")}
+
+
+def plot_structure(comparison: Any, features: Any, *, channel: str | None = None, kind: str = "order",
+                   ax: Any = None) -> Any:
+    """The measurement's lines and resonances over its spectrum (speed-bin mean), marked by what explains them.
+
+    `features`: :func:`vibkit.compare.structure.structure_features` of the comparison (or
+    ``DiagnosisResult.features``). ``kind`` "order": the order spectrum with its order lines;
+    "frequency": the frequency spectrum with fixed lines and resonances (a bar over a resonance's band).
+    Red: a feature the model lacks (a mismatch component whatever the level), green: the model has it,
+    blue: a mode of the config explains it.
+    """
+    import warnings
+
+    c = _channel(comparison, channel)
+    ax = _ax(ax, (10.0, 4.2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if kind == "order":
+            x, m, s = c.orders, np.nanmean(c.measured_o, axis=0), np.nanmean(c.model_o, axis=0)
+        else:
+            x, m, s = c.frequency_hz, np.nanmean(c.measured_f, axis=0), np.nanmean(c.model_f, axis=0)
+    ax.plot(x, _db(m), lw=0.7, color="0.2", label="measured")
+    ax.plot(x, _db(s), lw=0.7, color="tab:orange", alpha=0.8, label="model (gain and broadband corrected)")
+    seen = set()
+    lm = _db(m)
+    for f in features:
+        if f.kind != kind:
+            continue
+        key = "mode" if f.explained_by.startswith("mode ") else f.explained_by
+        color, marker, label = _FEATURE_STYLE[key]
+        i = int(np.argmin(np.abs(x - f.location)))
+        y = float(np.nanmax(lm[max(0, i - 2): i + 3])) if np.isfinite(lm[max(0, i - 2): i + 3]).any() else np.nan
+        if f.shape == "resonance":
+            ax.plot([f.location - f.width_hz / 2, f.location + f.width_hz / 2], [y + 3, y + 3], color=color, lw=3,
+                    label=None if key in seen else label)
+        else:
+            ax.plot([f.location], [y + 3], marker=marker, color=color, ls="none",
+                    label=None if key in seen else label)
+        if not f.explained_by:
+            ax.annotate(f"{f.location:.2f}" if kind == "order" else f"{f.location:.0f} Hz", (f.location, y + 4),
+                        fontsize=7, color=color, ha="center", va="bottom")
+        seen.add(key)
+    ax.set_xlabel("wheel order" if kind == "order" else "frequency (Hz)")
+    ax.set_ylabel(f"PSD (dB re 1 ({c.unit})²/{'order' if kind == 'order' else 'Hz'})")
+    ax.set_title(f"{c.channel}: measured lines and resonances, and what explains them")
+    ax.legend(fontsize=8, loc="upper right")
     return ax

@@ -203,7 +203,7 @@ def _fatigue_sections(rec: Recording, config: ModelConfig, speed: Any, diagnosis
 
 
 def _diagnosis_sections(diagnosis: Any) -> list[Section]:
-    from .compare import plot_before_after, plot_residual_map, plot_transfer
+    from .compare import plot_before_after, plot_residual_map, plot_structure, plot_transfer
 
     res = diagnosis
     paras = [f"Misfit (mean squared dB error over the significant cells, see docs/diagnose.md): "
@@ -219,6 +219,16 @@ def _diagnosis_sections(diagnosis: Any) -> list[Section]:
                          _fig(plot_residual_map, res.before[0], kind=kind, size=(10.0, 4.6))))
         except VibkitError as exc:  # a map that the comparison did not compute
             log.info("residual map %s skipped: %s", kind, exc)
+    feats = tuple(getattr(res, "features", ()))
+    if feats:
+        for kind in ("order", "frequency"):
+            chans = [x.channel for x in feats if x.kind == kind and not x.explained_by] or [res.before[0].channels[0].channel]
+            figs.append((f"Structure ({kind}): the measurement's {'order lines' if kind == 'order' else 'fixed lines and resonances'}"
+                         " on " + chans[0] + "; red: the model lacks it (a mismatch component whatever the level)",
+                         _fig(plot_structure, res.before[0], feats, channel=chans[0], kind=kind, size=(10.0, 4.2))))
+    structure = [{"kind": x.kind, "shape": x.shape, "at": round(x.location, 3), "Hz": round(x.frequency_hz, 1),
+                  "channel": x.channel, "Z": round(x.z, 1), "prominence (dB)": round(x.prominence_db, 1),
+                  "explained by": x.explained_by or "nothing: the model lacks it"} for x in feats]
     for i, f in enumerate(res.findings):
         figs.append((f"Finding {i + 1} ({f.physics}): measurement vs model before and after",
                      _fig(plot_before_after, res, finding=i)))
@@ -240,8 +250,11 @@ def _diagnosis_sections(diagnosis: Any) -> list[Section]:
                    "sign changed": "yes" if c.get("sign_changed") else ""}
                   for c in cal.changes]
     return [Section("Diagnosis: model versus measurement", paras,
-                    tables=(("Findings (ordered by evidence)", rows), ("Levels refitted", levels),
-                            ("Significant mismatch left unexplained", unexplained)),
+                    tables=(("Findings (ordered by evidence)", rows),
+                            ("Structure: the measurement's lines and resonances and what explains them", structure),
+                            ("Levels refitted", levels),
+                            ("Level differences left (reported, not named: a level is no evidence of missing "
+                             "physics)", unexplained)),
                     figures=figs, status="ok" if not res.unexplained else "warn"),
             Section("Improved model config", ("Load it with --config to reproduce misfit_after.",), code=res.model_config)]
 
