@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from validate_diagnosis import _case_dirs, _key_ok  # noqa: E402
+from validate_diagnosis import _case_dirs, _key_ok, write_text_atomic
 
 
 def perturb(config, rec_list, rng):
@@ -96,9 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     out = "\n".join(lines)
     print(out)
     if args.md is not None:
-        tmp = args.md.with_suffix(args.md.suffix + ".tmp")
-        tmp.write_text(out + "\n")
-        tmp.replace(args.md)
+        write_text_atomic(args.md, out + "\n")
     return 0
 
 

@@ -137,10 +137,15 @@ def main(argv: list[str] | None = None) -> int:
     out = table(rows)
     print(out)
     if args.md is not None:
-        tmp = args.md.with_suffix(args.md.suffix + ".tmp")
-        tmp.write_text(out + "\n")
-        tmp.replace(args.md)
+        write_text_atomic(args.md, out + "\n")
     return 0
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """`text` into `path` through a temporary file and a rename (never a half-written table)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ def test_a_missing_polygon_order_is_an_unexplained_order_line(base_config, toy) 
 @pytest.mark.parametrize("gain", [2.0, 0.1])
 def test_level_errors_make_no_structure(base_config, toy, gain) -> None:
     """The model explains the recording but its level is wrong (x2 sensitivity, or 20 dB low): no component."""
-    comps, feats = locate_structure(_cmp(base_config, toy, base_config, gain=gain), base_config)
+    comps, _feats = locate_structure(_cmp(base_config, toy, base_config, gain=gain), base_config)
     assert comps == [], [c.describe() for c in comps]
 
 
@@ -80,3 +80,28 @@ def test_a_missing_narrow_mode_is_an_unexplained_fixed_feature(base_config, toy)
     # a feature at a known mode is explained by it (its level at a sensor is a participation)
     assert all(f.explained_by for f in structure_features(_cmp(base_config, toy, base_config), base_config)
                if f.kind == "frequency" and abs(f.frequency_hz - 405.0) < 10)
+
+
+def test_the_order_range_comes_from_the_data_a_third_mesh_harmonic_is_searched(base_config, toy) -> None:
+    """The order map reaches the usable band's top at the run's low speeds: the 3rd mesh harmonic (order 255,
+    beyond the old 2.5x mesh limit) is a line the model lacks."""
+    toy_recording, toy_simulate, speed_of_rec = toy
+    truth = base_config.with_excitations(mesh_harmonics=(1, 3), mesh_amplitudes=(1.0, 0.3))
+    rec = toy_recording(truth, fs=10_000.0, v0=60.0, v1=100.0, seed=5)
+    cmp = compare(rec, base_config, simulator=toy_simulate, speed=speed_of_rec(rec, base_config))
+    assert cmp.channels[0].orders.max() > 3 * base_config.drivetrain.gear_teeth
+    comps, _ = locate_structure(cmp, base_config)
+    assert comps and comps[0].kind == "order" and round(comps[0].order) == 3 * base_config.drivetrain.gear_teeth
+
+
+def test_usable_band_top_is_the_anti_alias_roll_off() -> None:
+    from scipy import signal
+
+    from vibkit.compare._kernels import usable_top_hz
+
+    fs = 10_000.0
+    x = np.random.default_rng(0).normal(size=200_000)
+    assert usable_top_hz(x, fs, 2048) == pytest.approx(0.45 * fs)  # white: the whole band
+    sos = signal.butter(12, 0.3 * fs, fs=fs, output="sos")
+    top = usable_top_hz(signal.sosfilt(sos, x), fs, 2048)
+    assert 0.3 * fs <= top <= 0.36 * fs  # filtered at 0.3 fs: the band ends where the roll-off passes -20 dB

@@ -40,7 +40,7 @@ from .transfer import with_reference
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["DiagnosisResult", "Finding", "check_recordings", "diagnose", "local_misfit"]  # the last two re-exported
+__all__ = ["DiagnosisResult", "Finding", "candidate_queue", "check_recordings", "diagnose", "local_misfit"]  # the last two re-exported
 
 log = logging.getLogger(__name__)
 
@@ -205,18 +205,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         # (vibkit.compare.structure), whatever the level error around them; the level ridges of `locate` are
         # reported as unexplained, never named (a model's transfer paths are off by 5-20 dB)
         comps, _feats = first_structure if cur is before else locate_structure(cur, cfg, alpha=alpha)
-        scale = order_scale(cur)
-        queue = []
-        tq = torque_candidates(cfg, cur)  # evidence across recordings at different torques comes first
-        if tq:
-            queue.append((tq[0].component, tq))
-        for comp in comps:
-            if any(_near(comp, h) for h in handled):
-                continue
-            cands = candidates_for(comp, cfg, cur, scale=scale, context=comps)
-            if cands:
-                queue.append((comp, cands))
-        queue = _one_polygon(queue, cfg.drivetrain.gear_teeth)
+        queue = candidate_queue(cfg, cur, comps, handled)
         if not queue:
             break
         accepted = None
@@ -284,6 +273,28 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
                                        calibrate_levels=calibrate_levels,
                                        reference=tuple(sorted({t.reference for t in config.transfer if t.reference})),
                                        **compare_options), calibration=cal)
+
+
+def candidate_queue(config: ModelConfig, comparisons: Sequence[Comparison], components: Sequence[MismatchComponent],
+                    handled: Sequence[MismatchComponent] = ()) -> list[tuple[MismatchComponent, list[Candidate]]]:
+    """The components with their ranked candidates, in the order the diagnosis fits them.
+
+    A resonance that moves with torque across the runs comes first, then the structure components
+    (strongest first) that have candidates and were not handled yet; a wheel's polygon orders are one
+    candidate (:func:`_one_polygon`).
+    """
+    scale = order_scale(comparisons)
+    queue = []
+    tq = torque_candidates(config, comparisons)  # evidence across recordings at different torques comes first
+    if tq:
+        queue.append((tq[0].component, tq))
+    for comp in components:
+        if any(_near(comp, h) for h in handled):
+            continue
+        cands = candidates_for(comp, config, comparisons, scale=scale, context=components)
+        if cands:
+            queue.append((comp, cands))
+    return _one_polygon(queue, config.drivetrain.gear_teeth)
 
 
 def _relocator(comp: MismatchComponent, cand: Candidate, res: FitResult, alpha: float) -> Callable[[], bool]:

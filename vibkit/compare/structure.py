@@ -161,13 +161,13 @@ def _maps(c: ChannelComparison) -> list[_Map]:
     # the model with the broadband it lacks filled in up to the measured floor (overlay._correct): its lines
     # and resonances stand out of the same floor as the measurement's (a model without rail input has
     # almost no broadband, against which any numerical residue would be a "line")
-    raw_o, raw_f = c.model_o, c.model_f
+    model_o, model_f = c.model_o, c.model_f
     step_o = float(c.orders[1] - c.orders[0])
     # the tolerated order drift (no tacho: a radius error) widens the main lobe and the guard band
     lobe_o = 1 + math.ceil(c.drift_rel * float(np.nanmax(c.orders)) / step_o) if c.drift_rel > 0 else 1
     lobe_o = min(lobe_o, 4)
-    for kind, pm, ps, sig, lobe in (("order", c.measured_o, raw_o, np.asarray(c.sigma_db_o), lobe_o),
-                                    ("frequency", c.measured_f, raw_f, np.asarray(c.sigma_db), 1)):
+    for kind, pm, ps, sig, lobe in (("order", c.measured_o, model_o, np.asarray(c.sigma_db_o), lobe_o),
+                                    ("frequency", c.measured_f, model_f, np.asarray(c.sigma_db), 1)):
         guard = LINE_GUARD + lobe - 1
         dm = prominence(pm, guard=guard, lobe=lobe)
         ds = prominence(ps, guard=guard, lobe=lobe)
@@ -181,7 +181,7 @@ def _maps(c: ChannelComparison) -> list[_Map]:
         # error smooth over more than that is no peak of the ratio, a resonance both have is none either
         w = 2 * (g // 2) + 1
         bm = K.running_median(c.measured_f, w, mode="nearest", min_finite=w)
-        bs = K.running_median(raw_f, w, mode="nearest", min_finite=w)
+        bs = K.running_median(model_f, w, mode="nearest", min_finite=w)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where((bm > 0) & (bs > 0), bm / bs, np.nan)
         dm = prominence(ratio, guard=g, ring=max(RING, g), lobe=g // 3)
