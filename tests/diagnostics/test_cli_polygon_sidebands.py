@@ -59,10 +59,12 @@ def test_polygon_text_and_png(files: dict[str, Path], tmp_path: Path, capsys: py
 
 
 def test_config_without_wheel_radius(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    """One rule for every verb (issue 18 item 4): a drivetrain key the config lacks takes the seed gearbox's
+    value, and the verb says so in one line naming the config and the key."""
     for verb in ("polygon", "sidebands"):
-        assert main([verb, str(files["rec"]), "--config", str(files["bad"])]) == 2
+        assert main([verb, str(files["rec"]), "--config", str(files["bad"])]) == 0
         err = capsys.readouterr().err
-        assert "[drivetrain] wheel_radius_m is missing" in err and str(files["bad"]) in err
+        assert f"{files['bad']}: [drivetrain] gives no wheel_radius_m" in err and "seed gearbox" in err
 
 
 def test_no_speed_reference(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
