@@ -40,7 +40,8 @@ from .transfer import with_reference
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["DiagnosisResult", "Finding", "candidate_queue", "check_recordings", "diagnose", "local_misfit"]  # the last two re-exported
+# check_recordings (overlay) and local_misfit (acceptance) are re-exported where they were before
+__all__ = ["DiagnosisResult", "Finding", "candidate_queue", "check_recordings", "diagnose", "local_misfit"]
 
 log = logging.getLogger(__name__)
 
@@ -143,7 +144,8 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     max_simulations : int
         Budget of simulations (each candidate fit costs one or two per recording).
     alpha : float
-        False-alarm probability of a ridge per map (see :func:`locate`).
+        Family-wise false-alarm probability of the structure stage per recording
+        (:func:`vibkit.compare.structure.locate_structure`), and of the level ridges per map (:func:`locate`).
     reference : Recording or sequence of Recording, optional
         Reference run(s) the model should explain (a control run of the same vehicle and sensors): the
         model's rail-excited transfer paths are calibrated on them first
