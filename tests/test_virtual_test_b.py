@@ -20,12 +20,13 @@ from pathlib import Path
 
 import pytest
 import tomllib
+from virtual_test_b_package import PKG
+from virtual_test_b_package import load as load_virtual_test_b
 
 from vibkit.config import parse_config
 from vibkit.io import load
 
 ROOT = Path(__file__).resolve().parents[1]
-PKG = ROOT / "recordings" / "virtual_test_b"
 
 VOCABULARY = {"wheel_polygonization", "structural_mode", "wheelset_flexibility", "gear_eccentricity",
               "mesh_harmonics", "motor_torque_ripple", "torque_dependent_stiffness", "contact_loss",
@@ -35,18 +36,7 @@ KEYS = {"wheel_polygonization": {"orders"}, "structural_mode": {"freq_hz"}, "whe
         "torque_dependent_stiffness": {"shift_pct"}, "contact_loss": {"polygon_order"}, "none": set()}
 
 
-def _load_package():
-    if "virtual_test_b" in sys.modules:
-        return sys.modules["virtual_test_b"]
-    spec = importlib.util.spec_from_file_location("virtual_test_b", PKG / "__init__.py",
-                                                  submodule_search_locations=[str(PKG)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["virtual_test_b"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-vtb = _load_package()
+vtb = load_virtual_test_b()
 checks = importlib.import_module("virtual_test_b.checks")
 
 EFFECT_CASES = [c.case_id for c in vtb.CASES if c.physics != "none"]

@@ -12,13 +12,12 @@ today are strict xfails, each with the reason.
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 import warnings
 from pathlib import Path
 
 import pytest
+from virtual_test_b_package import load as load_virtual_test_b
 
 from vibkit.compare import compare
 from vibkit.compare.diagnose import candidate_queue
@@ -28,7 +27,6 @@ from vibkit.io import load
 
 pytestmark = pytest.mark.slow
 
-PKG = Path(__file__).resolve().parents[2] / "recordings" / "virtual_test_b"
 
 MISSED = {
     "b01_control_cruise": "a 3 dB resonance-like bump at 1031 Hz between two listed modes reads as a mode the model lacks",
@@ -43,21 +41,10 @@ CASES = ["b01_control_cruise", "b02_control_runup", "b03_control_rig_b", "b04_po
          "b10_torque_ripple_6", "b11_torque_stiffness", "b12_contact_loss", "b13_control_cruise_b"]
 
 
-def _vtb():
-    if "virtual_test_b" in sys.modules:
-        return sys.modules["virtual_test_b"]
-    spec = importlib.util.spec_from_file_location("virtual_test_b", PKG / "__init__.py",
-                                                  submodule_search_locations=[str(PKG)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["virtual_test_b"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.fixture(scope="module")
 def case_dirs(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("vtb")
-    _vtb().generate(out)
+    load_virtual_test_b().generate(out)
     return out
 
 
