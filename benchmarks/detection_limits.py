@@ -156,7 +156,7 @@ def _prominence_at(effect: Effect, c) -> float:
     resonance: the same statistic on the measurement's line-free level (running median of about the
     resonance's width) at the stage's half-width nearest the mode's ``zeta f``, the largest over the modes.
     """
-    from vibkit.compare import _kernels as K
+    from vibkit.dsp import floor as FL
     from vibkit.compare.structure import LINE_GUARD, RING, prominence
 
     vals = []
@@ -173,7 +173,7 @@ def _prominence_at(effect: Effect, c) -> float:
         for f0, zeta in effect.modes:
             g = _resonance_cells(c, f0, zeta)
             w = 2 * (g // 2) + 1
-            bm = K.running_median(c.measured_f, w, mode="nearest", min_finite=w)
+            bm = FL.running_median(c.measured_f, w, mode="nearest", min_finite=w)
             d = prominence(bm, guard=g, ring=max(RING, g), lobe=g // 3)
             i = int(np.argmin(np.abs(c.frequency_hz - f0)))
             vals += [_mean_db(d[:, j]) for j in range(max(0, i - g // 3), min(d.shape[1], i + g // 3 + 1))]

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vibkit.compare import _kernels as K
+from vibkit.dsp import floor as FL
 
 
 def test_frame_psd_of_a_sine_integrates_to_its_mean_square() -> None:
@@ -36,18 +37,18 @@ def test_white_noise_psd_level_and_its_db_scatter_follow_chi_square() -> None:
     assert float(np.mean(p)) == pytest.approx(2 * s2 / fs, rel=0.02)
     sd = float(np.std(10 * np.log10(p)))
     # Welch's dof for 8 half-overlapping Hann frames; the empirical scatter agrees within 10 %
-    assert sd == pytest.approx(float(K.db_sigma(K.welch_dof(k))), rel=0.1)
+    assert sd == pytest.approx(float(FL.db_sigma(FL.welch_dof(k))), rel=0.1)
 
 
 def test_db_sigma_closed_form() -> None:
     # nu = 2 (one periodogram): psi'(1) = pi^2 / 6 -> sigma = 10/ln10 * pi / sqrt(6) = 5.57 dB
-    assert float(K.db_sigma(2.0)) == pytest.approx(10 / math.log(10) * math.pi / math.sqrt(6), rel=1e-9)
-    assert float(K.welch_dof(1)) == pytest.approx(2.0)
+    assert float(FL.db_sigma(2.0)) == pytest.approx(10 / math.log(10) * math.pi / math.sqrt(6), rel=1e-9)
+    assert float(FL.welch_dof(1)) == pytest.approx(2.0)
 
 
 def test_bonferroni_z_is_the_normal_quantile() -> None:
-    assert K.bonferroni_z(1, 0.05) == pytest.approx(1.6449, abs=1e-4)
-    assert K.bonferroni_z(1000, 0.01) == pytest.approx(4.2649, abs=1e-3)
+    assert FL.bonferroni_z(1, 0.05) == pytest.approx(1.6449, abs=1e-4)
+    assert FL.bonferroni_z(1000, 0.01) == pytest.approx(4.2649, abs=1e-3)
 
 
 def test_speed_bins_merge_sparse_bins() -> None:
@@ -61,7 +62,7 @@ def test_running_floor_ignores_lines() -> None:
     # a flat floor of 1 with a few strong lines: the median floor stays at the floor's mean level
     p = np.ones((2, 400))
     p[:, ::50] = 1000.0
-    fl = K.running_floor(p, 20, np.array([1e9, 1e9]))
+    fl = FL.local_floor(p, np.array([1e9, 1e9]), half_width=20)
     assert np.allclose(fl, 1.0, rtol=1e-6)
 
 

@@ -1,6 +1,7 @@
 """ndarray kernels of compare: framed PSDs, speed binning, order resampling of spectra, statistics.
 
-Everything here works on plain arrays (time last) and is tested directly in tests/compare.
+Everything here works on plain arrays (time last) and is tested directly in tests/compare. The noise floor
+and the significance statistics are :mod:`vibkit.dsp.floor`'s, shared with every other detector.
 """
 
 from __future__ import annotations
@@ -11,8 +12,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage, special, stats
 
-LOG10_DB = 10.0 / math.log(10.0)  # dB per neper of power
-HANN_50_CORR = 0.1667  # correlation of Hann-windowed half-overlapping frames (Welch 1967)
 
 
 def frame_spectra(x: NDArray, fs: float, nperseg: int, hop: int) -> tuple[NDArray[np.complex64], NDArray[np.float64]]:
@@ -70,23 +69,10 @@ def bin_cross(spectra: list[NDArray], which: NDArray[np.int64], n_bins: int) -> 
     return out
 
 
-def welch_dof(n_frames: NDArray | int) -> NDArray[np.float64]:
-    """Equivalent chi-square degrees of freedom of an average of `n_frames` half-overlapping Hann frames."""
-    k = np.asarray(n_frames, dtype=np.float64)
-    # Welch (1967): var of the average = (1/K) [1 + 2 (K-1)/K rho^2] for 50 % overlap
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(k > 0, 2.0 * k / (1.0 + 2.0 * HANN_50_CORR**2 * np.maximum(k - 1, 0) / np.maximum(k, 1)), 0.0)
 
 
-def db_sigma(dof: NDArray | float) -> NDArray[np.float64]:
-    """Standard deviation in dB of 10 log10 of a chi-square(dof)/dof power estimate: (10/ln10) sqrt(psi'(dof/2))."""
-    d = np.maximum(np.asarray(dof, dtype=np.float64), 1e-9)
-    return LOG10_DB * np.sqrt(special.polygamma(1, d / 2.0))
 
 
-def bonferroni_z(n_tests: int, alpha: float) -> float:
-    """One-sided normal quantile for a family-wise false-alarm probability `alpha` over `n_tests` cells."""
-    return float(stats.norm.isf(alpha / max(1, int(n_tests))))
 
 
 def speed_bins(speed_kmh: NDArray, *, width_kmh: float, min_frames: int, max_bins: int) -> NDArray[np.float64]:
@@ -141,32 +127,8 @@ def spectra_to_orders(psd: NDArray, freqs: NDArray, wheel_hz: NDArray, orders: N
     return out
 
 
-def running_median(values: NDArray, size: int, *, mode: str = "mirror", min_finite: int = 1) -> NDArray[np.float64]:
-    """Running median of each row of `values` (n_bins, n) over `size` columns; NaN cells stay NaN.
-
-    NaN cells enter the window as the row's median (so they neither raise nor lower it); a row with
-    fewer than `min_finite` finite cells is NaN throughout. `mode` is ``scipy.ndimage``'s edge rule.
-    """
-    v = np.asarray(values, dtype=np.float64)
-    out = np.full(v.shape, np.nan)
-    for b in range(v.shape[0]):
-        ok = np.isfinite(v[b])
-        if ok.sum() < max(1, min_finite):
-            continue
-        filled = np.where(ok, v[b], np.median(v[b, ok]))
-        out[b] = np.where(ok, ndimage.median_filter(filled, size=size, mode=mode), np.nan)
-    return out
 
 
-def running_floor(power: NDArray, half_width: int, dof: NDArray) -> NDArray[np.float64]:
-    """Robust local floor of `power` (n_bins, n): running median over +-`half_width` columns.
-
-    The median of a chi-square(dof)/dof estimate lies below its mean by (1 - 2/(9 dof))^3
-    (Wilson-Hilferty), so the median is divided by that factor to give the floor's mean level.
-    """
-    med = running_median(power, 2 * half_width + 1)
-    d = np.maximum(np.asarray(dof, dtype=np.float64), 1.0)
-    return med / ((1.0 - 2.0 / (9.0 * d)) ** 3)[:, None]
 
 
 def relative_max_filter(power: NDArray, axis_values: NDArray, rel: float, step: float) -> NDArray[np.float64]:

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from scipy import signal as _signal
 
 from ..errors import ParameterError
+from ..dsp import floor as FL
 from . import _kernels as K
 from .overlay import ChannelComparison, Comparison
 
@@ -121,7 +122,7 @@ def _ridges(c: ChannelComparison, kind: Literal["order", "frequency"], sign: Lit
     n_cols = int(np.sum(n > 0))
     if n_cols == 0:
         return []
-    zc = K.bonferroni_z(n_cols, alpha)
+    zc = FL.bonferroni_z(n_cols, alpha)
     step = float(axis[1] - axis[0])
     # one peak per resolution element: the resolution is 1/frame on the frequency axis, 1/(frame*fw) in orders
     df = float(c.frequency_hz[1] - c.frequency_hz[0])
@@ -164,7 +165,7 @@ HUMP_MAX_MODEL_OVER_DB = 3.0  # a hump whose centre half holds a model line this
 
 def _smooth(d: NDArray, w: int) -> NDArray[np.float64]:
     """Running median of each row of `d` over `w` columns (a line narrower than w/2 columns does not move it)."""
-    return K.running_median(d, w, mode="nearest", min_finite=w)
+    return FL.running_median(d, w, mode="nearest", min_finite=w)
 
 
 def broadband_level(p: NDArray, w: int = 5) -> NDArray[np.float64]:
@@ -186,7 +187,7 @@ def _humps(c: ChannelComparison, alpha: float, source: str) -> list[MismatchComp
         return []
     n_rows = max(1, int(np.sum(np.isfinite(d).any(axis=1))))
     stat = math.sqrt(2.0) * float(np.nanmedian(c.sigma_db))  # scatter of one cell's difference of two estimates
-    zc = K.bonferroni_z(max(1, round(sum(n_valid / w for w in widths))), alpha)
+    zc = FL.bonferroni_z(max(1, round(sum(n_valid / w for w in widths))), alpha)
     best: list[tuple[float, int, int, float]] = []  # (z, centre column, width, mean excess dB)
     rows_w: dict[int, NDArray] = {}
     for w in widths:

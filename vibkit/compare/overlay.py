@@ -35,6 +35,7 @@ from ..config import ModelConfig
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Channel, Recording
+from ..dsp import floor as FL
 from . import _kernels as K
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -154,12 +155,12 @@ class ChannelComparison:
     @property
     def sigma_db(self) -> NDArray[np.float64]:
         """(n_bins,) standard deviation in dB of one cell's level in the frequency map."""
-        return K.db_sigma(np.maximum(self.dof, 1.0))
+        return FL.db_sigma(np.maximum(self.dof, 1.0))
 
     @property
     def sigma_db_o(self) -> NDArray[np.float64]:
         """(n_bins,) standard deviation in dB of one cell's level in the order map."""
-        return K.db_sigma(np.maximum(self.dof_o, 1.0))
+        return FL.db_sigma(np.maximum(self.dof_o, 1.0))
 
     def residual_db(self, kind: str = "frequency") -> NDArray[np.float64]:
         """Measured minus reference level in dB (reference: model or floor, whichever is higher)."""
@@ -514,8 +515,8 @@ def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, opts: 
     fw = vb / (2 * np.pi * speed.wheel_radius_m * 3.6)
     valid_bin = counts >= min_frames
     valid_o = counts_o >= min_a
-    dof = K.welch_dof(counts)
-    dof_o = K.welch_dof(counts_o)
+    dof = FL.welch_dof(counts)
+    dof_o = FL.welch_dof(counts_o)
     fmask = (freqs >= f_min_hz) & (freqs <= f_max)
     pf_m = m["pf"].copy()
     pf_m[:, ~fmask] = np.nan
@@ -531,8 +532,8 @@ def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, opts: 
     half_o = max(3, round(floor_width_hz / max(fw_typ, 1.0) * revs_per_frame / 2))
     # the measured floor (running median, robust to lines) and noise floor (its 20th percentile over +-1/3
     # octave, which a resonance or a hump narrower than that cannot lift)
-    mfl_f = K.running_floor(pf_m, half, dof)
-    mfl_o = K.running_floor(po_m, half_o, np.maximum(dof_o, 1.0))
+    mfl_f = FL.local_floor(pf_m, np.maximum(dof, 1.0), half_width=half)
+    mfl_o = FL.local_floor(po_m, np.maximum(dof_o, 1.0), half_width=half_o)
     with warnings.catch_warnings():  # columns outside [f_min_hz, 0.45 fs] are NaN in every bin
         warnings.simplefilter("ignore", RuntimeWarning)
         whole = np.nanmean(pf_m, axis=0)
@@ -540,9 +541,9 @@ def _measured_maps(meas: Channel, speed: SpeedReference, mesh_order: int, opts: 
         options=_measured_key(speed, mesh_order, opts), nperseg=nperseg, spr=spr, revs_per_frame=revs_per_frame, n_orders=n_orders, drift=drift, edges=edges, freqs=freqs,
         orders=orders, which_a=which_a, n_angle_frames=pa_m.shape[0], fmask=fmask, valid_bin=valid_bin, bad_o=bad_o, counts=counts, counts_o=counts_o, dof=dof, dof_o=dof_o, vb=vb, fw=fw, fw_o=fw_o,
         pf=pf_m, po=po_m, half=half, half_o=half_o,
-        sig=K.db_sigma(np.maximum(dof, 1.0))[:, None] * math.sqrt(2.0),
-        sig_o=K.db_sigma(np.maximum(dof_o, 1.0))[:, None] * math.sqrt(2.0),
-        z_f=K.bonferroni_z(int(np.isfinite(pf_m).sum()), alpha), z_o=K.bonferroni_z(int(np.isfinite(po_m).sum()), alpha),
+        sig=FL.db_sigma(np.maximum(dof, 1.0))[:, None] * math.sqrt(2.0),
+        sig_o=FL.db_sigma(np.maximum(dof_o, 1.0))[:, None] * math.sqrt(2.0),
+        z_f=FL.bonferroni_z(int(np.isfinite(pf_m).sum()), alpha), z_o=FL.bonferroni_z(int(np.isfinite(po_m).sum()), alpha),
         floor_f=mfl_f, floor_o=mfl_o,
         noise_f=K.relative_percentile_filter(mfl_f, freqs, NOISE_OCTAVES, df, 20.0),
         noise_o=K.relative_percentile_filter(mfl_o, orders, NOISE_OCTAVES, 1.0 / revs_per_frame, 20.0),
@@ -614,8 +615,8 @@ def _compare_maps(meas: Channel, mm: _Measured, pf_raw: NDArray, po_s: NDArray, 
     pf_s[~mm.valid_bin] = np.nan
     po_s[mm.bad_o] = np.nan
     # the model's floors (running medians, robust to lines)
-    sfl_f = K.running_floor(pf_s, mm.half, mm.dof)
-    sfl_o = K.running_floor(po_s, mm.half_o, np.maximum(mm.dof_o, 1.0))
+    sfl_f = FL.local_floor(pf_s, np.maximum(mm.dof, 1.0), half_width=mm.half)
+    sfl_o = FL.local_floor(po_s, np.maximum(mm.dof_o, 1.0), half_width=mm.half_o)
     # one broadband gain for the model's lines and resonances: the median dB difference over the cells where
     # both signals stand above their own floors
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -642,7 +643,7 @@ def _compare_maps(meas: Channel, mm: _Measured, pf_raw: NDArray, po_s: NDArray, 
     if full:
         with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            curve_db = np.nanmedian(10 * np.log10(mm.smooth_f) - 10 * np.log10(g * K.running_floor(pf_raw, mm.half, mm.dof)),
+            curve_db = np.nanmedian(10 * np.log10(mm.smooth_f) - 10 * np.log10(g * FL.local_floor(pf_raw, np.maximum(mm.dof, 1.0), half_width=mm.half)),
                                     axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
             lm, ls = 10 * np.log10(pf_m), 10 * np.log10(pf_s)

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import ModelConfig
-from . import _kernels as K
+from ..dsp import floor as FL
 from .mismatch import MismatchComponent
 from .naming import NEAR_MODE_REL
 from .overlay import ChannelComparison, Comparison
@@ -98,21 +98,13 @@ def prominence(power: NDArray, *, guard: int = LINE_GUARD, ring: int = RING, lob
     with np.errstate(divide="ignore", invalid="ignore"):
         lv = 10 * np.log10(np.where(p > 0, p, np.nan))
     n = lv.shape[1]
-    pad = guard + ring + lobe
-    padded = np.pad(lv, ((0, 0), (pad, pad)), constant_values=np.nan)
+    padded = np.pad(lv, ((0, 0), (lobe, lobe)), constant_values=np.nan)
     peak = np.full(lv.shape, -np.inf)
     for o in range(-lobe, lobe + 1):
-        peak = np.fmax(peak, padded[:, pad + o: pad + o + n])
-    sides = []
-    for offs in (range(-guard - ring, -guard), range(guard + 1, guard + ring + 1)):
-        stack = np.stack([padded[:, pad + o: pad + o + n] for o in offs])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(stack, axis=0)
-        med[np.sum(np.isfinite(stack), axis=0) < (ring + 1) // 2] = np.nan
-        sides.append(med)
-    out = peak - np.fmax(sides[0], sides[1])
-    out[~np.isfinite(lv) | ~np.isfinite(sides[0]) | ~np.isfinite(sides[1]) | ~np.isfinite(out)] = np.nan
+        peak = np.fmax(peak, padded[:, lobe + o: lobe + o + n])
+    left, right = FL.side_medians(lv, guard=guard, ring=ring)
+    out = peak - np.fmax(left, right)
+    out[~np.isfinite(lv) | ~np.isfinite(left) | ~np.isfinite(right) | ~np.isfinite(out)] = np.nan
     return out
 
 
@@ -125,14 +117,6 @@ def _pooled(d: NDArray, sig: NDArray) -> tuple[NDArray, NDArray]:
     z[n == 0] = np.nan
     return z, n
 
-
-def _robust(z: NDArray) -> NDArray[np.float64]:
-    ok = np.isfinite(z)
-    if ok.sum() < 10:
-        return np.full(z.shape, np.nan)
-    med = float(np.median(z[ok]))
-    mad = 1.4826 * float(np.median(np.abs(z[ok] - med)))
-    return (z - med) / max(mad, 1e-9)
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,15 +157,15 @@ def _maps(c: ChannelComparison) -> list[_Map]:
         ds = prominence(ps, guard=guard, lobe=lobe)
         zm, _ = _pooled(dm, np.maximum(sig, 1e-3))
         zs, _ = _pooled(ds, np.maximum(sig, 1e-3))
-        out.append(_Map(kind, "line", c.orders if kind == "order" else c.frequency_hz, dm, _robust(zm), zs,
+        out.append(_Map(kind, "line", c.orders if kind == "order" else c.frequency_hz, dm, FL.robust_z(zm), zs,
                         np.maximum(sig, 1e-3), 0, pm, lobe, ds, _local_max(ps)))
     for g in RESONANCE_HALF_WIDTHS:
         # a resonance the model lacks, of half-power band ~2g cells: a peak of the measured over the model's
         # line-free level (running medians narrower than it) over the rings beyond +-g cells; a transfer-path
         # error smooth over more than that is no peak of the ratio, a resonance both have is none either
         w = 2 * (g // 2) + 1
-        bm = K.running_median(c.measured_f, w, mode="nearest", min_finite=w)
-        bs = K.running_median(model_f, w, mode="nearest", min_finite=w)
+        bm = FL.running_median(c.measured_f, w, mode="nearest", min_finite=w)
+        bs = FL.running_median(model_f, w, mode="nearest", min_finite=w)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where((bm > 0) & (bs > 0), bm / bs, np.nan)
         dm = prominence(ratio, guard=g, ring=max(RING, g), lobe=g // 3)
@@ -195,7 +179,7 @@ def _maps(c: ChannelComparison) -> list[_Map]:
             warnings.simplefilter("ignore", RuntimeWarning)
             own_m = np.nanmean(prominence(bm, guard=g, ring=max(RING, g), lobe=g // 3), axis=0)
             own_s = np.nanmean(prominence(bs, guard=g, ring=max(RING, g), lobe=g // 3), axis=0)
-        out.append(_Map("frequency", "resonance", c.frequency_hz, dm, _robust(zm), none, sig, g, ratio, g // 3,
+        out.append(_Map("frequency", "resonance", c.frequency_hz, dm, FL.robust_z(zm), none, sig, g, ratio, g // 3,
                         np.full(dm.shape, np.nan), np.zeros(zm.shape, bool), own_m, own_s))
     return out
 
@@ -217,7 +201,7 @@ def _features(comparisons: Comparison | Sequence[Comparison], config: ModelConfi
         n_tests = sum(int(np.isfinite(mp.z_meas).sum()) for mps in maps.values() for mp in mps)
         if n_tests < 10:
             continue
-        zc = K.bonferroni_z(n_tests, alpha)
+        zc = FL.bonferroni_z(n_tests, alpha)
         for c in cmp.channels:
             for k, mp in enumerate(maps[c.channel]):
                 feats.extend(_channel_features(c, mp, [maps[o.channel][k] for o in cmp.channels], cfg, zc))

@@ -9,10 +9,10 @@ Method
    window, peak scaling, blocks of `revs_per_block` revolutions -> resolution 1/revs_per_block
    orders, 50 % overlap; samples per revolution chosen so every analysed order is inside the
    anti-alias pass band at every speed of the span). Spans of one class are power-averaged.
-3. **Significance** (stated criterion, :mod:`vibkit.diagnostics._significance`): each bin's power
+3. **Significance** (stated criterion, :mod:`vibkit.dsp.floor`): each bin's power
    is compared with the local floor (median of the +-`floor_half_width_orders` neighbouring orders,
    guard of +-2 bins, converted to a mean) by the chi-square law of an averaged periodogram
-   (nu = 2K/1.056 per class, Satterthwaite across classes); significant when above the
+   (nu = 2K / (1 + 2 rho^2 (K-1)/K) per class, Satterthwaite across classes); significant when above the
    chi-square quantile of false-alarm probability `false_alarm` per bin. Amplitudes are
    noise-corrected: sqrt(P - floor).
 4. **Classification** of each significant component of the class-averaged spectrum:
@@ -49,10 +49,10 @@ from numpy.typing import NDArray
 
 from .. import units
 from ..config import SEED_DRIVETRAIN, Drivetrain
+from ..dsp import floor as sig
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Channel
-from . import _significance as sig
 from ._segments import class_spectra
 
 if TYPE_CHECKING:
@@ -247,8 +247,8 @@ def polygon_orders(x: Channel, speed: SpeedReference, *, drivetrain: Drivetrain 
     keys = list(cs.class_index)
     nb = orders.size
     hw = round(floor_half_width_orders * rpb)
-    nus = sig.dof(N)
-    F = np.stack([sig.local_floor(P[i], nus[i], half_width=hw, guard=2) for i in range(len(keys))])
+    nus = sig.welch_dof(N)
+    F = sig.local_floor(P, nus, half_width=hw, guard=2)
     w = N / N.sum()
     Pm = w @ P
     Fm = w @ F
@@ -383,7 +383,7 @@ def polygon_orders(x: Channel, speed: SpeedReference, *, drivetrain: Drivetrain 
               "min_speed_kmh": min_speed_kmh, "false_alarm": false_alarm,
               "n_bins_tested": int(in_range.sum()), "family_false_alarm": float(1 - (1 - false_alarm) ** in_range.sum()),
               "floor_half_width_orders": floor_half_width_orders, "floor": "median of neighbours, guard +-2 bins",
-              "criterion": "chi-square of the averaged periodogram (nu = 2K/1.056, Satterthwaite across classes)",
+              "criterion": "chi-square of the averaged periodogram (nu = 2K/(1 + 2 rho^2 (K-1)/K), rho = 0.1667, Satterthwaite across classes)",
               "locking": f"a narrow line (p=0.01, peak within +-1 bin, < 30 % excess 3 bins off) at the same order in "
                          f">= {need} of {n_cls} speed classes",
               "window": "hann", "scaling": "peak", "n_segments": n_cls, "skipped_revs": skipped,

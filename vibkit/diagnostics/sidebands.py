@@ -9,7 +9,7 @@ Method
   sidebands (h z_gear +- k) *and* pinion sidebands (h z_gear +- k z_gear/z_pinion) all fall on
   exact bins: with the Hann window their amplitudes read without scalloping loss.
 * **Significance** of each line: the chi-square test against the local median floor of
-  :mod:`vibkit.diagnostics._significance` with false-alarm probability `false_alarm` per line.
+  :mod:`vibkit.dsp.floor` with false-alarm probability `false_alarm` per line.
   A family (one mesh harmonic, one shaft) is significant when at least two of its 2 `max_k`
   sidebands are: under H0 the family false-alarm rate is about C(2K, 2) p^2 (``params``), and the
   single-line rate p is what tests measure.
@@ -43,10 +43,10 @@ from scipy import optimize, special
 from .. import units
 from ..config import SEED_DRIVETRAIN, Drivetrain
 from ..dsp.orders import angle_resample
+from ..dsp import floor as sig
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Channel
-from . import _significance as sig
 from ._segments import class_spectra
 
 if TYPE_CHECKING:
@@ -312,8 +312,8 @@ def find_sidebands(x: Channel, speed: SpeedReference, *, drivetrain: Drivetrain 
     orders, P, N = cs.orders, cs.power * k_acc**2, cs.n_blocks
     nb = orders.size
     hw = round(floor_half_width_orders * rpb)
-    nus = sig.dof(N)
-    F = np.stack([sig.local_floor(P[i], nus[i], half_width=hw, guard=2) for i in range(P.shape[0])])
+    nus = sig.welch_dof(N)
+    F = sig.local_floor(P, nus, half_width=hw, guard=2)
     w = N / N.sum()
     Pm, Fm = w @ P, w @ F
     nu_eff = sig.satterthwaite(w, F, nus)
@@ -383,7 +383,7 @@ def find_sidebands(x: Channel, speed: SpeedReference, *, drivetrain: Drivetrain 
               "family_rule": ">= 2 significant sidebands of 2*max_k", "revs_per_block": rpb, "resolution_orders": 1 / rpb,
               "shaft_orders": {"pinion": ratio, "wheel": 1.0}, "segment_kmh": segment_kmh, "min_speed_kmh": min_speed_kmh,
               "floor_half_width_orders": floor_half_width_orders,
-              "criterion": "chi-square of the averaged periodogram (nu = 2K/1.056, Satterthwaite), local median floor",
+              "criterion": "chi-square of the averaged periodogram (nu = 2K/(1 + 2 rho^2 (K-1)/K), rho = 0.1667, Satterthwaite), local median floor",
               "n_segments": len(cs.classes), "am_index": "(SB-1 + SB+1)/carrier", "fm_index": "J1/J0 = mean(SB+-1)/carrier",
               "ser": "sum of 2*max_k sideband amplitudes / carrier", "cepstrum": "real cepstrum of log power, mesh band",
               "speed_source": speed.source, "unit_si": "m/s^2", "tsa_span_s": tsa_span, "tsa_max_revs": tsa_max_revs}

@@ -333,7 +333,7 @@ def find_peaks(position: NDArray[np.float64], amplitude: NDArray[np.float64], *,
     """Lines standing out of a spectrum, by statistics rather than a fixed count or level.
 
     The floor is the running median of the spectrum over `floor_bins` (default: 1/50 of the
-    spectrum, at least 31 bins). ``r = log(amplitude / floor)`` is modelled as noise with the
+    spectrum, at least 31 bins; :mod:`vibkit.dsp.floor`). ``r = log(amplitude / floor)`` is modelled as noise with the
     median and MAD of r; a bin is a line when it is a local maximum (within
     `min_separation_bins`) and r exceeds ``median + z * 1.4826 MAD`` with ``z`` the one-sided
     normal quantile of ``false_alarm / n_bins`` (Bonferroni: on pure noise the chance of any false
@@ -351,8 +351,9 @@ def find_peaks(position: NDArray[np.float64], amplitude: NDArray[np.float64], *,
     -------
     tuple of Peak
     """
-    from scipy.ndimage import maximum_filter1d, median_filter
-    from scipy.special import ndtri
+    from scipy.ndimage import maximum_filter1d
+
+    from . import floor as FL
 
     x = np.asarray(position, np.float64)
     a = np.asarray(amplitude, np.float64)
@@ -366,15 +367,13 @@ def find_peaks(position: NDArray[np.float64], amplitude: NDArray[np.float64], *,
     fb = floor_bins if floor_bins is not None else max(31, n // 50)
     fb = min(fb | 1, (n // 2) * 2 - 1)
     tiny = np.finfo(float).tiny
-    floor = np.maximum(median_filter(a, size=fb, mode="nearest"), tiny)
+    # the running median of the power (the shared floor; an odd window's median of a^2 is that of a, squared)
+    floor = np.maximum(np.sqrt(FL.running_median((a * a)[None, :], fb, mode="nearest")[0]), tiny)
     r = np.log(np.maximum(a, tiny) / floor)
     ok = np.isfinite(r)
-    med = float(np.median(r[ok]))
-    mad = float(np.median(np.abs(r[ok] - med))) * 1.4826
-    z = float(ndtri(1.0 - false_alarm / n))
-    thr = med + z * max(mad, 1e-6)
+    z = FL.robust_z(r, min_finite=1)
     sep = max(1, int(min_separation_bins))
-    is_max = (a == maximum_filter1d(a, size=2 * sep + 1, mode="nearest")) & (r > thr) & ok
+    is_max = (a == maximum_filter1d(a, size=2 * sep + 1, mode="nearest")) & (z > FL.bonferroni_z(n, false_alarm)) & ok
     idx = np.flatnonzero(is_max)
     idx = idx[np.argsort(a[idx])[::-1]][:max_peaks]
     out = []
