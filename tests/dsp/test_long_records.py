@@ -147,3 +147,118 @@ def test_whole_record_block_gets_a_fast_fft_length() -> None:
                 k //= p
         assert k == 1 and 0 <= n - m < 0.006 * n
     assert _fast_revs(77_733, 256) == 77_616
+
+
+# -- 3 h: the speed channel, tacholess speed, STFT, polygon and mesh sidebands ----------------------
+# One 3 h run-up (100 -> 320 km/h, f_wheel 20.6 -> 65.8 Hz, 4.7e5 wheel revolutions) for all of them.
+# The vibration is sampled at 4096-5120 Hz instead of an eDAQ's 10-25.6 kHz: every method below works
+# in orders, or in Hz relative to the line it follows, so what a test needs is that its highest order
+# lies inside the recorded band at the top speed (polygon: 43 orders = 2.8 kHz; the mesh family of a
+# 17-tooth gear: 31 orders = 2 kHz), not the sample rate itself. The gear is the seed's 85/35 with both
+# counts divided by their common factor 5 (17/7: the same ratio 2.43, so the pinion sidebands lie at
+# the same non-integer wheel orders 17 +- 2.43 k), which puts its mesh at 1.1 kHz instead of 5.6 kHz.
+T3 = 3 * 3600.0
+FS_MESH = 5120.0
+GEAR = (17, 7)  # (gear_teeth, pinion_teeth)
+
+
+@pytest.fixture(scope="module")
+def run3h() -> LinearRunup:
+    return LinearRunup(100.0, 320.0, T3, wheel_radius_m=R)
+
+
+@pytest.fixture(scope="module")
+def mesh3h(run3h: LinearRunup):  # type: ignore[no-untyped-def]
+    """``2 (1 + 0.3 cos 2 pi r theta) sin 2 pi 17 theta`` (r = 17/7: AM at the pinion rate, m = 0.3) =
+    the carrier 2 at order 17 and sidebands 2 m / 2 = 0.3 at 17 +- r; 3 h at 5120 Hz, float32 (221 MB)."""
+    z, p = GEAR
+    r = z / p
+    return run3h.order_locked({float(z): 2.0, z + r: 0.3, z - r: 0.3}, fs=FS_MESH, name="GB_Z")
+
+
+def test_three_hours_speed_channel_quantised_and_delayed(run3h: LinearRunup) -> None:
+    """A train-bus speed at 10 Hz in steps of 0.1 km/h, 0.5 s late: within 0.1 % of the run-up over 3 h.
+
+    The staircase (a step every 4.9 s at 0.02 km/h/s) is averaged by the spline over 3 plateaus (14.7 s);
+    what is left is a fraction of the 0.05 km/h rounding, < 5e-4 of 100 km/h (measured 6.7e-5)."""
+    from vibkit.dsp.speed import speed_from_channel
+
+    ch = run3h.speed_channel(fs=10.0, quantum_kmh=0.1, delay_s=0.5)
+    ref = speed_from_channel(ch, wheel_radius_m=R, delay_s=0.5)
+    assert ref.params["gaps"] == [] and ref.params["invalid_samples"] == 0
+    assert ref.params["quantum_kmh"] == pytest.approx(0.1, rel=1e-6)
+    assert _speed_error(ref, run3h) < 1e-3
+
+
+@pytest.mark.slow
+def test_three_hours_speed_from_vibration(run3h: LinearRunup, mesh3h) -> None:  # type: ignore[no-untyped-def]
+    """Tacholess speed from the mesh (order 17) over 3 h: within 0.1 %, every frame confident.
+
+    0.5 s frames (2 Hz bins: 0.7 % of the 280 Hz line at 100 km/h); the log-parabola through the
+    peak's three bins resolves a fraction of that, and the spline over 1 s averages the rest (measured
+    1.8e-4). The tracker holds the STFT of its search band only (float32): 0.2 GB here, where the whole
+    map and its float64 copies took 1.2 GB."""
+    from vibkit.dsp.speed import speed_from_vibration
+
+    ref = speed_from_vibration(mesh3h, order=float(GEAR[0]), wheel_radius_m=R, speed_range_kmh=(80.0, 340.0))
+    assert ref.params["good_fraction"] == 1.0 and ref.params["gaps"] == []
+    assert _speed_error(ref, run3h) < 1e-3
+
+
+@pytest.mark.slow
+def test_three_hours_stft_streamed(run3h: LinearRunup, mesh3h) -> None:  # type: ignore[no-untyped-def]
+    """STFT of 3 h in blocks of 2**20 samples equals the STFT of the whole array, and every frame holds
+    the carrier at 17 f_wheel(t) with its amplitude 2 within 0.5 % (flattop: < 0.1 % between bins;
+    the line moves 0.07 Hz = 0.07 bins within a 1 s frame)."""
+    from vibkit.dsp.stft import stft
+
+    n, b = mesh3h.n_samples, 1 << 20
+    blocks = (mesh3h.data[s:s + b] for s in range(0, n, b))
+    nps = int(FS_MESH)
+    sg = stft(blocks, window="flattop", nperseg=nps, hop=nps // 2, fs=FS_MESH, unit="m/s^2", name="GB_Z",
+              n_samples=n)
+    whole = stft(mesh3h, window="flattop", nperseg=nps, hop=nps // 2)
+    np.testing.assert_array_equal(sg.amplitude, whole.amplitude)
+    del whole
+    assert sg.t.size == (n - nps) // (nps // 2) + 1
+    np.testing.assert_allclose(sg.t, (1 + np.arange(sg.t.size)) * 0.5, rtol=0, atol=1e-9)  # centres, exact
+    k = np.rint(GEAR[0] * run3h.wheel_hz_at(sg.t) / sg.resolution_hz).astype(np.int64)
+    amp = sg.amplitude[k, np.arange(sg.t.size)]
+    assert np.abs(amp / 2.0 - 1).max() < 5e-3
+
+
+@pytest.mark.slow
+def test_three_hours_polygon_orders(run3h: LinearRunup) -> None:
+    """Polygon orders 3, 8 and 20 of 1, 0.5 and 0.25 m/s^2 over 3 h (4.7e5 wheel revolutions in 9 speed
+    classes): exactly these orders, each amplitude within 0.5 % (Hann at integer bins: no scalloping; the
+    interpolation droop at order 20 below 0.1 %, the samples per revolution and upsampling are chosen so
+    order 43 stays within 0.6 %). 4096 Hz holds order 43 at the top speed (2.8 kHz) with upsampling 4."""
+    from vibkit.diagnostics.polygon import polygon_orders
+
+    want = {3: 1.0, 8: 0.5, 20: 0.25}
+    acc = run3h.order_locked({float(k): a for k, a in want.items()}, fs=4096.0, name="AB_Z")
+    res = polygon_orders(acc, run3h.speed())
+    assert res.polygon_orders == sorted(want)
+    for k, a in want.items():
+        assert res.table_amplitude[k - 1] == pytest.approx(a, rel=5e-3), k
+    assert res.speed_kmh[0] == pytest.approx(100.0, abs=0.5) and res.speed_kmh[1] == pytest.approx(320.0, abs=0.5)
+
+
+@pytest.mark.slow
+def test_three_hours_mesh_sidebands(run3h: LinearRunup, mesh3h) -> None:  # type: ignore[no-untyped-def]
+    """AM at the pinion rate over 3 h: carrier 2 and sidebands A m / 2 = 0.3 at 17 +- 17/7 within 0.5 %,
+    AM index 0.3; the pinion family is significant, the wheel family (17 +- k) empty. Blocks of 7 wheel
+    revolutions' multiples put every sideband on a bin (Hann, no scalloping)."""
+    from vibkit.config import Drivetrain
+    from vibkit.diagnostics.sidebands import find_sidebands
+
+    z, p = GEAR
+    res = find_sidebands(mesh3h, run3h.speed(), drivetrain=Drivetrain(pinion_teeth=p, gear_teeth=z),
+                         harmonics=(1,), max_k=4)
+    pin, whl = res.family(1, "pinion"), res.family(1, "wheel")
+    assert pin.carrier_amplitude == pytest.approx(2.0, rel=5e-3)
+    for s in pin.sidebands:
+        if abs(s.k) == 1:
+            assert s.amplitude == pytest.approx(0.3, rel=5e-3) and s.significant
+    assert pin.am_index == pytest.approx(0.3, rel=5e-3)
+    assert pin.significant and not whl.significant
