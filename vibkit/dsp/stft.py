@@ -36,6 +36,7 @@ Window = Literal["hann", "flattop", "hamming", "blackman", "blackmanharris", "bo
 WINDOWS: tuple[str, ...] = get_args(Window)
 StftScaling = Literal["peak", "rms", "psd"]
 _BATCH = 512  # frames per rfft call (a batch stays in cache)
+_BATCH_SAMPLES = 1 << 18  # at most this many samples per batch (long frames: fewer frames)
 
 
 def window_array(window: str, nperseg: int) -> NDArray[np.float64]:
@@ -195,16 +196,68 @@ def _scale_vector(window: NDArray[np.float64], nperseg: int, fs: float, scaling:
 
 
 def stft_kernel(frames: NDArray, window32: NDArray[np.float32], scale32: NDArray[np.float32],
-                *, square: bool) -> NDArray[np.float32]:
-    """Scaled one-sided |rfft| (or its square) of each row of `frames`, float32, shape (n, n_freq)."""
+                *, square: bool, out: NDArray[np.float32] | None = None, cols: slice = slice(None)) -> NDArray[np.float32]:
+    """Scaled one-sided |rfft| (or its square) of each row of `frames`, float32, shape (n, n_cols).
+
+    `cols` selects frequency bins; `out` (shape (n, n_cols)) receives the result in place, so a map
+    is written where it is kept, without an intermediate copy."""
     from scipy import fft
 
     from ._kernels import scaled_magnitude
 
-    spec = fft.rfft(frames * window32, axis=1, overwrite_x=True)
-    out = np.empty(spec.shape, dtype=np.float32)
-    scaled_magnitude(spec, scale32, square, out)
+    spec = fft.rfft(frames * window32, axis=1, overwrite_x=True)[:, cols]
+    if out is None:
+        out = np.empty(spec.shape, dtype=np.float32)
+    scaled_magnitude(spec, scale32[cols], square, out)
     return out
+
+
+def _batch_frames(nperseg: int) -> int:
+    """Frames per rfft call: `_BATCH`, fewer for long frames, so one batch (its windowed copy and its
+    spectrum) stays about 1 MB of samples (at nperseg 4096 a batch of 512 frames was 8 MB and the
+    transform ran out of cache: 1.9x scipy instead of 2.6x)."""
+    return max(8, min(_BATCH, _BATCH_SAMPLES // nperseg))
+
+
+def _stft_map(src: _Source, window: str, nperseg: int, hop: int, scaling: str, *,
+              cols: slice = slice(None)) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32], int, int]:
+    """(frame times, frequencies, map (n_frames, n_cols) float32, NaN frames, index of the first frame) of
+    `src`'s whole frames.
+
+    The kernel of :func:`stft`; `cols` keeps a band of bins only (a tracker that searches one band of a
+    3 h record then holds that band, not the whole map)."""
+    w = window_array(window, nperseg)
+    scale = _scale_vector(w, nperseg, src.fs, scaling)
+    w32, s32 = w.astype(np.float32), scale.astype(np.float32)
+    mid = nperseg // 2
+    p_lo = -(-mid // hop)  # first frame wholly inside: p*hop - mid >= 0
+    first = p_lo * hop - mid
+    f = np.fft.rfftfreq(nperseg, 1.0 / src.fs)[cols]
+    n_cols = f.size
+    n_expected = (src.n - first - nperseg) // hop + 1 if src.n is not None and src.n >= first + nperseg else None
+    full = np.empty((n_expected, n_cols), np.float32) if n_expected is not None else None
+    chunks = []
+    n_nan = 0
+    n_frames = 0
+    square = scaling == "psd"
+    for p0, frames in iter_frames(src, nperseg, hop, first, batch=_batch_frames(nperseg)):
+        n_b = frames.shape[0]
+        if full is not None and p0 + n_b <= full.shape[0]:
+            out = stft_kernel(frames, w32, s32, square=square, out=full[p0:p0 + n_b], cols=cols)
+        else:
+            out = stft_kernel(frames, w32, s32, square=square, cols=cols)
+            chunks.append(out)
+        n_frames = p0 + n_b
+        n_nan += int(np.isnan(out[:, 0]).sum())
+    if n_frames == 0:
+        raise ParameterError(f"channel {src.name!r}: {nperseg=} (window) is longer than the record")
+    if full is not None and not chunks:
+        amp = full[:n_frames]
+    else:  # the hint was short or absent
+        parts = ([full[:n_frames - sum(c.shape[0] for c in chunks)]] if full is not None else []) + chunks
+        amp = np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
+    t = src.start_time + (p_lo + np.arange(n_frames)) * hop / src.fs
+    return t, f, amp, n_nan, p_lo
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -309,39 +362,11 @@ def stft(x: Channel | Iterable[NDArray], *, window: Window = "hann", nperseg: in
     hop = int(hop)
     if src.n is not None and nperseg > src.n:
         raise ParameterError(f"{nperseg=} (window) is longer than the record of channel {src.name!r} ({src.n} samples)")
-    w = window_array(window, nperseg)
-    scale = _scale_vector(w, nperseg, src.fs, scaling)
-    w32, s32 = w.astype(np.float32), scale.astype(np.float32)
-    mid = nperseg // 2
-    p_lo = -(-mid // hop)  # first frame wholly inside: p*hop - mid >= 0
-    first = p_lo * hop - mid
-    n_freq = nperseg // 2 + 1
-    n_expected = (src.n - first - nperseg) // hop + 1 if src.n is not None and src.n >= first + nperseg else None
-    full = np.empty((n_expected, n_freq), np.float32) if n_expected is not None else None
-    chunks = []
-    n_nan = 0
-    n_frames = 0
-    for p0, frames in iter_frames(src, nperseg, hop, first):
-        out = stft_kernel(frames, w32, s32, square=scaling == "psd")
-        if full is not None and p0 + out.shape[0] <= full.shape[0]:
-            full[p0:p0 + out.shape[0]] = out
-        else:
-            chunks.append(out)
-        n_frames = p0 + out.shape[0]
-        n_nan += int(np.isnan(out[:, 0]).sum())
-    if n_frames == 0:
-        raise ParameterError(f"channel {src.name!r}: {nperseg=} (window) is longer than the record")
-    if full is not None and not chunks:
-        amp = full[:n_frames]
-    else:  # the hint was short or absent
-        parts = ([full[:n_frames - sum(c.shape[0] for c in chunks)]] if full is not None else []) + chunks
-        amp = np.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
+    t, f, amp, n_nan, p_lo = _stft_map(src, window, nperseg, hop, scaling)
     if n_nan:
         import warnings
 
         warnings.warn(f"channel {src.name!r}: {n_nan} STFT frames hold NaN samples (kept as NaN)", stacklevel=2)
-    t = src.start_time + (p_lo + np.arange(n_frames)) * hop / src.fs
-    f = np.fft.rfftfreq(nperseg, 1.0 / src.fs)
     u = density_unit(src.unit) if scaling == "psd" else f"{src.unit} {scaling}"
     params = {"window": window, "nperseg": nperseg, "hop": hop, "scaling": scaling, "fs": src.fs,
               "first_frame": int(p_lo), "nan_frames": n_nan, "convention": "scipy.signal.ShortTimeFFT onesided2X"}
