@@ -163,7 +163,9 @@ def ridge_path(score: NDArray[np.float64], jump: int) -> NDArray[np.int64]:
     """Bin index per frame of the path through ``score[frame, bin]`` with the largest sum whose
     bin changes by at most `jump` between consecutive frames (Viterbi, O(frames * bins * jump))."""
     nt, nb = score.shape
-    acc = score[0].copy()
+    acc = np.empty(nb, dtype=np.float64)  # sums in float64 whatever the score's type (float32 maps)
+    for b in range(nb):
+        acc[b] = score[0, b]
     back = np.zeros((nt, nb), dtype=np.int32)
     new = np.empty(nb, dtype=np.float64)
     for t in range(1, nt):

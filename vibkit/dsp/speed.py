@@ -689,32 +689,35 @@ def speed_from_vibration(ch: Channel, *, order: float, wheel_radius_m: float,
     hop = max(1, round(hop_s * ch.fs))
     if nperseg > ch.n_samples:
         raise ParameterError(f"channel {name!r}: {frame_s=} s is longer than the record ({ch.duration:.3f} s)")
-    from .stft import stft
+    from .stft import _stft_map, as_source
 
-    sg = stft(ch, window="hann", nperseg=nperseg, hop=hop, scaling="psd")
-    f = sg.frequency_hz
-    band = (f >= order * fw0) & (f <= min(order * fw1, 0.95 * nyq))
-    ib = np.flatnonzero(band)
+    f_all = np.fft.rfftfreq(nperseg, 1.0 / ch.fs)
+    ib = np.flatnonzero((f_all >= order * fw0) & (f_all <= min(order * fw1, 0.95 * nyq)))
     if ib.size < 3:
         raise ParameterError(f"channel {name!r}: the search band holds {ib.size} frequency bins; lengthen frame_s")
-    P = np.asarray(sg.amplitude[ib, :], dtype=np.float64).T  # (frames, bins), PSD
-    med = np.median(P, axis=1, keepdims=True)
+    # the STFT of the search band only, float32 (frames, bins): a 3 h record at 5 kHz is 86 400 frames,
+    # whose whole map and its float64 copies (power, SNR, score) took 1.2 GB; the band alone 0.3 GB
+    src = as_source(ch, fs=None, unit=None, name=None)
+    tf, fb, S, _, _ = _stft_map(src, "hann", nperseg, hop, "psd", cols=slice(int(ib[0]), int(ib[-1]) + 1))
+    med = np.concatenate([np.median(S[a:a + 8192], axis=1).astype(np.float64) for a in range(0, S.shape[0], 8192)])
     med = np.where(med > 0, med, np.finfo(float).tiny)
-    snr = P / med
+    pmax = S.max(axis=1).astype(np.float64)
     # score: power relative to the frame's strongest bin, so the ridge follows the strongest
-    # continuous component (a weaker order-locked line elsewhere in the band is not taken)
-    score = snr / np.maximum(snr.max(axis=1, keepdims=True), 1e-300)
-    df = f[1] - f[0]
+    # continuous component (a weaker order-locked line elsewhere in the band is not taken); the SNR
+    # P / median over its maximum is that, the median cancels. In place: S is the score from here on
+    S /= np.maximum(pmax, np.finfo(np.float32).tiny).astype(np.float32)[:, None]
+    df = fb[1] - fb[0]
     dmax_hz = order * max_accel_ms2 / (2 * np.pi * R) * hop / ch.fs
     jump = max(1, int(np.ceil(dmax_hz / df)))
-    path = _ridge(score, jump)
-    rows = np.arange(P.shape[0])
+    path = _ridge(S, jump)
+    rows = np.arange(S.shape[0])
     k = path
     km = np.clip(k, 1, ib.size - 2)
-    delta = np.where(k == km, _log_parabola_offset(P[rows, km - 1], P[rows, km], P[rows, km + 1]), 0.0)
-    f_peak = f[ib[0]] + (k + delta) * df
-    conf = _peak_confidence(snr[rows, k], ib.size)
-    tf = sg.t
+    # the parabola through the log powers is the same through the log scores (a constant apart)
+    delta = np.where(k == km, _log_parabola_offset(S[rows, km - 1], S[rows, km], S[rows, km + 1]), 0.0)
+    f_peak = fb[0] + (k + delta) * df
+    conf = _peak_confidence(S[rows, k] * pmax / med, ib.size)
+    del S
     good = conf >= min_confidence
     pieces, gaps = [], []
     runs = [r for r in _runs(good) if r[1] - r[0] >= 3]
