@@ -8,7 +8,7 @@ The record: ``--hours`` of a 10 kHz channel holding wheel order 20 (amplitude 1)
 1. ``extract_orders`` of order 20 (one order: the banded matrix is factored once and every block
    of 2^18 samples is two triangular solves), envelope error against the true amplitude;
 2. ``extract_orders`` of two orders jointly (20 and 20.5: the complex Hermitian band system is
-   factored block by block);
+   built, factored and solved block by block by the compiled kernel, vibkit.dsp._vold_kalman_kernel);
 3. the plain order-tracking pass it replaces: ``angle_resample`` (computed order tracking, 64
    samples/rev, anti-aliasing on) of the same channel.
 

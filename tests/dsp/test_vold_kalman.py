@@ -38,7 +38,15 @@ def _t() -> np.ndarray:
 
 
 def test_banded_solution_is_the_sparse_normal_equations() -> None:
-    """The band-stored joint system is exactly the scipy.sparse normal matrix (spsolve to 1e-8)."""
+    """The band-stored joint system is exactly the scipy.sparse normal matrix.
+
+    The residual of the banded solution in the sparse system is at rounding level (1e-8 relative: one
+    wrong band entry leaves a residual of order 1). Its distance to spsolve's solution is bounded by
+    the conditioning, not by 1e-8: cond(M) = 4.9e9 here (r^2 = 6.8e6, 16 r^2 over the smallest
+    eigenvalue near 1), so two backward-stable solvers may differ by up to cond * eps = 5e-7 relative;
+    measured, spsolve is itself 1.5e-8 off the exact solution (refined in extended precision), the
+    banded Cholesky 3.3e-9 off it.
+    """
     rng = np.random.default_rng(0)
     n = 400
     t = np.arange(n) / 1000.0
@@ -46,9 +54,11 @@ def test_banded_solution_is_the_sparse_normal_equations() -> None:
     y = rng.normal(size=n)
     r = weighting(5.0, 1000.0)
     rhs = (np.exp(-2j * np.pi * cyc) * y).T.reshape(-1)
-    ref = spl.spsolve(normal_matrix(cyc, r).tocsc(), rhs).reshape(n, 3).T
+    m = normal_matrix(cyc, r).tocsc()
+    ref = spl.spsolve(m, rhs).reshape(n, 3).T
     got = vold_kalman_envelopes(y, cyc, 1000.0, bandwidth_hz=5.0)
-    assert np.abs(got - ref).max() < 1e-8 * np.abs(ref).max()
+    assert np.abs(m @ got.T.reshape(-1) - rhs).max() < 1e-8 * np.abs(rhs).max()
+    assert np.abs(got - ref).max() < 1e-7 * np.abs(ref).max()
 
 
 @pytest.mark.parametrize("p", [1, 2, 3])
@@ -187,3 +197,24 @@ def test_cli_extract_json_and_figure(tmp_path: Path, capsys: pytest.CaptureFixtu
     rc = main(["orders", str(path), "--config", str(cfg), "--channel", "GB_Z", "--extract", "20,x"])
     assert rc == 2
     assert "--extract: 'x' is not a number" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("k", "p"), [(1, 2), (2, 1), (2, 2), (3, 3)])
+def test_compiled_kernel_is_lapack_on_the_same_band(k: int, p: int) -> None:
+    """The compiled joint solve (_vold_kalman_kernel) gives LAPACK's banded Cholesky (solveh_banded on
+    _band_upper) on a well-conditioned system (a wide band, components 150 Hz apart), to rounding (1e-10)."""
+    from scipy.linalg import solveh_banded
+
+    from vibkit.dsp._vold_kalman_kernel import joint_envelopes
+    from vibkit.dsp.vold_kalman import _band_upper, _difference_coefficients
+
+    rng = np.random.default_rng(k * 10 + p)
+    n = 300
+    t = np.arange(n) / 1000.0
+    cyc = np.vstack([(60.0 + 150.0 * i) * t + 5.0 * i * t * t for i in range(k)])  # apart by more than B
+    y = rng.normal(size=n)
+    r2 = weighting(150.0, 1000.0, filter_order=p) ** 2
+    rhs = (np.exp(-2j * np.pi * cyc) * y).T.reshape(-1)
+    ref = solveh_banded(_band_upper(n, p, r2, cyc), rhs).reshape(n, k).T
+    got = joint_envelopes(y, cyc - np.floor(cyc), r2, _difference_coefficients(p))
+    assert np.abs(got - ref).max() < 1e-10 * np.abs(ref).max()

@@ -15,11 +15,14 @@ gives the normal equations ([2]_, eq. 12)
 
 ``A_p`` is the p-th difference matrix and ``C_k = diag(c_k)``. The unknowns are interleaved sample
 by sample, so the ``K n`` system is Hermitian, positive definite and banded with ``K p``
-super-diagonals: it is solved by banded Cholesky (LAPACK ``?pbsv`` through
-:func:`scipy.linalg.solveh_banded`), O(n K^2 p^2) in time and O(n K p) in memory. With one
-component the matrix is real and the same for every block of a record: it is factored once
-(:func:`scipy.linalg.cholesky_banded`) and every block is a pair of triangular solves. The system
-is the sparse matrix :func:`normal_matrix` returns (scipy.sparse), written in band storage.
+super-diagonals: it is solved by banded Cholesky, O(n K^2 p^2) in time and O(n K p) in memory.
+With one component the matrix is real and the same for every block of a record: it is factored
+once (:func:`scipy.linalg.cholesky_banded`) and every block is a pair of triangular solves. With
+several, the matrix depends on the carriers' phases and is factored block by block, by a compiled
+kernel that builds, factors and solves the band in one pass (``_vold_kalman_kernel``: LAPACK's
+``?pbsv`` through :func:`scipy.linalg.solveh_banded` gives the same solution, to rounding, 2x slower,
+its time going to per-column call overhead at ``K p = 4`` super-diagonals). The system is the sparse
+matrix :func:`normal_matrix` returns (scipy.sparse), written in band storage.
 
 Components solved jointly are separated even where their frequencies cross (the crossing order and
 a resonance or an electrical line; two close orders): what one does not explain is left to the others.
@@ -200,7 +203,9 @@ def _band_upper(n: int, p: int, r2: float, cyc: NDArray[np.float64]) -> NDArray[
 def _solve_block(y: NDArray[np.float64], cyc: NDArray[np.float64], r2: float, p: int,
                  cache: dict[str, object]) -> NDArray[np.complex128]:
     """Complex envelopes (K, n) of one block."""
-    from scipy.linalg import cho_solve_banded, cholesky_banded, solveh_banded
+    from scipy.linalg import cho_solve_banded, cholesky_banded
+
+    from ._vold_kalman_kernel import joint_envelopes
 
     k_, n = cyc.shape
     if k_ == 1:
@@ -208,7 +213,8 @@ def _solve_block(y: NDArray[np.float64], cyc: NDArray[np.float64], r2: float, p:
         key = f"chol{n}"
         if key not in cache:
             ab = _band_upper(n, p, r2, np.zeros((1, n))).real.copy()
-            cache.clear()
+            for old in [k for k in cache if k.startswith("chol")]:
+                del cache[old]
             cache[key] = cholesky_banded(ab, check_finite=False)
         cb = cache[key]
         ph = 2 * np.pi * (cyc[0] - np.floor(cyc[0]))
@@ -217,10 +223,10 @@ def _solve_block(y: NDArray[np.float64], cyc: NDArray[np.float64], r2: float, p:
         rhs[:, 1] = -y * np.sin(ph)
         sol = cho_solve_banded((cb, False), rhs, check_finite=False)  # type: ignore[arg-type]
         return (sol[:, 0] + 1j * sol[:, 1])[None, :]
-    ab = _band_upper(n, p, r2, cyc)
-    rhs = (np.exp(-2j * np.pi * (cyc - np.floor(cyc))) * y[None, :]).T.reshape(-1)
-    sol = solveh_banded(ab, rhs, check_finite=False)
-    return sol.reshape(n, k_).T
+    # complex Hermitian band, factored per block: built, factored and solved in one compiled pass
+    # (solveh_banded on _band_upper gives the same solution 2-3x slower: LAPACK's per-column call overhead)
+    work = cache.setdefault("joint", {})
+    return joint_envelopes(y, cyc - np.floor(cyc), r2, _difference_coefficients(p), work)  # type: ignore[arg-type]
 
 
 def vold_kalman_envelopes(y: NDArray[np.float64], cycles: NDArray[np.float64] | PhaseFn, fs: float, *,
