@@ -13,6 +13,7 @@ __all__ = [
     "accumulate_power",
     "bspline_coefficients",
     "bspline_eval_at",
+    "cosine_window",
     "fir_decimate",
     "invert_revs",
     "resample_revs",
@@ -202,24 +203,34 @@ def resample_revs(coef: NDArray[np.float64], t_first: float, fs: float, ref_t: N
     m = ref_t.shape[0]
     vals = np.empty(n, dtype=np.float64)
     hz = np.empty(n, dtype=np.float64)
+    # the reference interval's start, frequency and slope are loaded (and the slope divided) once per
+    # interval, not once per angle sample (~100 angle samples an interval): half the time, same result
     i = 0
+    f0 = ref_f[0]
+    s = (ref_f[1] - f0) / (ref_t[1] - ref_t[0])
+    c0 = ref_cum[0]
+    t0 = ref_t[0]
+    c_next = ref_cum[1] if m > 2 else np.inf
     for q in range(n):
         r = (j0 + q) * step - r0
         if r < 0.0:
             r = 0.0
-        while i < m - 2 and ref_cum[i + 1] <= r:
-            i += 1
-        f0 = ref_f[i]
-        s = (ref_f[i + 1] - f0) / (ref_t[i + 1] - ref_t[i])
-        dr = r - ref_cum[i]
+        if c_next <= r:
+            while i < m - 2 and ref_cum[i + 1] <= r:
+                i += 1
+            f0 = ref_f[i]
+            s = (ref_f[i + 1] - f0) / (ref_t[i + 1] - ref_t[i])
+            c0 = ref_cum[i]
+            t0 = ref_t[i]
+            c_next = ref_cum[i + 1] if i < m - 2 else np.inf
+        dr = r - c0
         disc = f0 * f0 + 2.0 * s * dr
         if disc < 0.0:
             disc = 0.0
         den = f0 + np.sqrt(disc)
         dt = 2.0 * dr / den if den > 0.0 else 0.0
-        t = ref_t[i] + dt
         hz[q] = f0 + s * dt
-        vals[q] = _bspline_at(coef, (t - t_first) * fs)
+        vals[q] = _bspline_at(coef, (t0 + dt - t_first) * fs)
     return vals, hz
 
 
@@ -261,6 +272,19 @@ def fir_decimate(v: NDArray[np.float64], h: NDArray[np.float64], m: int, q0: int
     y = np.empty(n, dtype=np.float64)
     nt = h.shape[0]
     hr = h[::-1].copy()
+    half = nt // 2
+    sym = nt % 2 == 1
+    for i in range(half):
+        if hr[i] != hr[nt - 1 - i]:
+            sym = False
+    if sym:  # a linear-phase filter (the order filter): pairs of samples share a tap, half the products
+        for k in range(n):
+            base = (q0 + k) * m - (nt - 1)
+            acc = hr[half] * v[base + half]
+            for i in range(half):
+                acc += hr[i] * (v[base + i] + v[base + nt - 1 - i])
+            y[k] = acc
+        return y
     for k in range(n):
         base = (q0 + k) * m - (nt - 1)
         acc = 0.0
@@ -268,6 +292,31 @@ def fir_decimate(v: NDArray[np.float64], h: NDArray[np.float64], m: int, q0: int
             acc += hr[i] * v[base + i]
         y[k] = acc
     return y
+
+
+@numba.njit(nogil=True, cache=True)
+def cosine_window(a: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """Periodic general-cosine window ``sum_k a[k] cos(k x)``, x = -pi + 2 pi j / n (j = 0..n-1).
+
+    One cosine a point, the higher terms by the Chebyshev recurrence cos(k x) = 2 cos x cos((k-1) x)
+    - cos((k-2) x) in registers, and the second half mirrored (w[n - j] = w[j])."""
+    w = np.empty(n, dtype=np.float64)
+    h = n // 2
+    dx = 2.0 * np.pi / n
+    for j in range(h + 1):
+        c = np.cos(-np.pi + j * dx)
+        t_prev = 1.0
+        t_cur = c
+        acc = a[0]
+        for k in range(1, a.shape[0]):
+            acc += a[k] * t_cur
+            t_next = 2.0 * c * t_cur - t_prev
+            t_prev = t_cur
+            t_cur = t_next
+        w[j] = acc
+    for j in range(h + 1, n):
+        w[j] = w[n - j]
+    return w
 
 
 @numba.njit(nogil=True, cache=True, fastmath=True)

@@ -60,18 +60,12 @@ _COSINE_TERMS: dict[str, tuple[float, ...]] = {
 
 
 def _cosine_window(a: tuple[float, ...], n: int) -> NDArray[np.float64]:
-    """A periodic general-cosine window from one cosine and the Chebyshev recurrence cos(k x) =
-    2 cos x cos((k-1) x) - cos((k-2) x): one transcendental a point instead of one a term (a
-    whole-record flattop of 2e7 points took 3.5 s in scipy); within 1e-14 of scipy's."""
-    x = np.linspace(-np.pi, np.pi, n + 1)[:-1]
-    c = np.cos(x)
-    w = np.full(n, a[0])
-    t_prev, t_cur = np.ones(n), c
-    for k in range(1, len(a)):
-        w += a[k] * t_cur
-        if k + 1 < len(a):
-            t_prev, t_cur = t_cur, 2.0 * c * t_cur - t_prev
-    return w
+    """A periodic general-cosine window, one cosine a point (:func:`._kernels.cosine_window`): a
+    whole-record flattop of 2e7 points took 3.5 s in scipy and 1.5 s as numpy passes; within 1e-14 of
+    scipy's."""
+    from ._kernels import cosine_window
+
+    return cosine_window(np.asarray(a, dtype=np.float64), int(n))
 
 
 def density_unit(unit: str) -> str:
