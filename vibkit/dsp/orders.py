@@ -150,35 +150,52 @@ def _order_filter(m: int) -> NDArray[np.float64]:
     return firwin(numtaps, 0.9 / m, window=("kaiser", beta))
 
 
+def _chunk_oversampling(fs_content: float, ts: NDArray, fs_: NDArray, cum: NDArray, r0: float, k_lo: int, k_hi: int,
+                        spr: int, m: int) -> int:
+    """The smallest oversampling <= `m` whose folding stays above spr/2 at the slowest speed of angle samples
+    k_lo..k_hi (rule of the module docstring, step 1, for that stretch alone); 1 where the shaft turns so
+    fast that ``spr * f >= fs``: the signal holds no order above spr/2 there, nothing can fold."""
+    if m == 1:
+        return 1
+    i0 = max(0, int(np.searchsorted(cum, k_lo / spr - r0, side="right")) - 1)
+    i1 = min(cum.size - 1, int(np.searchsorted(cum, k_hi / spr - r0, side="right")))
+    f_lo = float(fs_[i0:i1 + 1].min())  # the bracketing reference points: a lower bound of the stretch's speed
+    return int(min(m, max(1, math.ceil(fs_content / (2 * spr * f_lo) + 0.5))))
+
+
 def _resample_segment(coef: NDArray[np.float64], t_first: float, fs_eff: float, ts: NDArray, fs_: NDArray,
-                      cum: NDArray, r0: float, k0: int, n_out: int, spr: int, m: int
+                      cum: NDArray, r0: float, k0: int, n_out: int, spr: int, m: int, fs_content: float
                       ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Angle samples k0..k0+n_out-1 (1/spr rev apart); with m > 1 resampled at m spr and
-    low-passed + decimated in the order domain, chunk by chunk (memory bounded)."""
+    low-passed + decimated in the order domain, chunk by chunk (memory bounded).
+
+    Each chunk takes the oversampling its own slowest speed needs (:func:`_chunk_oversampling`, at most
+    `m`): on a run-up from 100 to 320 km/h at 10 kHz and 256/rev the upper 70 % of the revolutions need
+    none, and resampling them directly instead of at 2 spr through the 89-tap order filter halves the
+    cost; the pass band is the same (the order filter's ripple is < 0.03 %)."""
     from ._kernels import fir_decimate, resample_revs
 
     vals = np.empty(n_out)
     hz = np.empty(n_out)
-    step = 1.0 / (spr * m)
-    if m == 1:
-        for c0 in range(0, n_out, _CHUNK):
-            c1 = min(n_out, c0 + _CHUNK)
-            vals[c0:c1], hz[c0:c1] = resample_revs(coef, t_first, fs_eff, ts, fs_, cum, k0 + c0, c1 - c0, step, r0)
-        return vals, hz, 0
-    h = _order_filter(m)
-    d = (h.size - 1) // 2
-    jmin, jmax = m * k0, m * (k0 + n_out - 1)
+    filters: dict[int, NDArray[np.float64]] = {}
     for c0 in range(0, n_out, _CHUNK // m):
         c1 = min(n_out, c0 + _CHUNK // m)
-        j_lo, j_hi = m * (k0 + c0) - d, m * (k0 + c1 - 1) + d
+        mc = _chunk_oversampling(fs_content, ts, fs_, cum, r0, k0 + c0, k0 + c1 - 1, spr, m)
+        if mc == 1:
+            vals[c0:c1], hz[c0:c1] = resample_revs(coef, t_first, fs_eff, ts, fs_, cum, k0 + c0, c1 - c0, 1.0 / spr, r0)
+            continue
+        h = filters.setdefault(mc, _order_filter(mc))
+        d = (h.size - 1) // 2
+        jmin, jmax = mc * k0, mc * (k0 + n_out - 1)
+        j_lo, j_hi = mc * (k0 + c0) - d, mc * (k0 + c1 - 1) + d
         a, b = max(j_lo, jmin), min(j_hi, jmax)
-        v, f = resample_revs(coef, t_first, fs_eff, ts, fs_, cum, a, b - a + 1, step, r0)
-        hz[c0:c1] = f[m * (k0 + c0) - a::m][: c1 - c0]
+        v, f = resample_revs(coef, t_first, fs_eff, ts, fs_, cum, a, b - a + 1, 1.0 / (spr * mc), r0)
+        hz[c0:c1] = f[mc * (k0 + c0) - a::mc][: c1 - c0]
         if a > j_lo or b < j_hi:  # segment ends: mirror
             v = np.pad(v, (a - j_lo, j_hi - b), mode="reflect")
         # y[k] = sum_i h[i] v[(q0 + k) m - i], centred on hi-rate index m (k0 + c0 + k)
-        vals[c0:c1] = fir_decimate(v, h, m, 2 * d // m, c1 - c0)
-    return vals, hz, int(h.size)
+        vals[c0:c1] = fir_decimate(v, h, mc, 2 * d // mc, c1 - c0)
+    return vals, hz, int(_order_filter(m).size) if m > 1 else 0
 
 
 def _valid_spans(speed: SpeedReference, shaft_order: float, f_floor: float,
@@ -306,7 +323,8 @@ def angle_resample(x: Channel, speed: SpeedReference, *, samples_per_rev: int = 
         if k1 - k0 < 4:
             continue
         n_out = k1 - k0 + 1
-        vals, hz, order_taps = _resample_segment(coef, t_first, x.fs * up, ts, fs_, cum, r0, k0, n_out, spr, m)
+        vals, hz, order_taps = _resample_segment(coef, t_first, x.fs * up, ts, fs_, cum, r0, k0, n_out, spr, m,
+                                                    x.fs)
         if nan_runs:
             # samples within the filters' reach of a NaN are NaN (time FIR half-length + spline
             # prefilter decay 0.27^k to 1e-6 in 11 samples; the order FIR's reach in revolutions)
@@ -440,24 +458,33 @@ def _block_powers(a: AngleSignal, L: int, blocks: list[tuple[int, int]], window:
     scale = two / w.sum()
     if scaling == "rms":
         scale = scale / np.where(two == 2.0, np.sqrt(2.0), 1.0)
-    orders = np.fft.rfftfreq(L, 1.0 / a.samples_per_rev)
-    keep = orders <= max_order + 1e-9
-    n_keep = int(keep.sum())
+    # the kept orders only (rfftfreq of a whole-record block is 1e7 values, of which max_order's few are kept)
+    n_keep = min(L // 2 + 1, int(np.floor((max_order + 1e-9) * L / a.samples_per_rev)) + 1)
+    orders = np.arange(n_keep) * (1.0 / (L * (1.0 / a.samples_per_rev)))  # as np.fft.rfftfreq
+    while n_keep > 1 and orders[-1] > max_order + 1e-9:
+        n_keep -= 1
+        orders = orders[:n_keep]
+    scale2 = scale[:n_keep] ** 2
     pw = np.empty((len(blocks), n_keep))
     spd = np.empty(len(blocks))
     n_nan = 0
-    v = a.speed_kmh  # a computed property: once, not per block
+    k_kmh = _KMH * a.wheel_radius_m / a.shaft_order  # speed_kmh is a computed property: not per block
     for j0 in range(0, len(blocks), 256):
         chunk = blocks[j0:j0 + 256]
-        seg = np.stack([a.values[b0:b1] for b0, b1 in chunk])
-        seg = seg - seg.mean(axis=1, keepdims=True)
-        X = fft.rfft(seg * w, axis=1)[:, :n_keep]
-        pw[j0:j0 + len(chunk)] = (np.abs(X) * scale[:n_keep]) ** 2
-        spd[j0:j0 + len(chunk)] = [v[b0:b1].mean() for b0, b1 in chunk]
+        seg = np.stack([a.values[b0:b1] for b0, b1 in chunk])  # a copy, windowed in place
+        seg -= seg.mean(axis=1, keepdims=True)
+        seg *= w
+        X = fft.rfft(seg, axis=1, overwrite_x=True)[:, :n_keep]
+        del seg
+        p = pw[j0:j0 + len(chunk)]
+        np.multiply(X.real, X.real, out=p)
+        p += X.imag * X.imag
+        p *= scale2
+        spd[j0:j0 + len(chunk)] = [a.shaft_hz[b0:b1].mean() * k_kmh for b0, b1 in chunk]
     bad = ~np.isfinite(pw).all(axis=1)
     n_nan = int(bad.sum())
     enbw_orders = a.samples_per_rev * np.sum(w**2) / np.sum(w) ** 2
-    return orders[keep], pw, spd, float(enbw_orders), n_nan
+    return orders, pw, spd, float(enbw_orders), n_nan
 
 
 # =================================================================================================
@@ -654,7 +681,7 @@ def order_spectrum(x: Channel, speed: SpeedReference, *, shaft_order: float = 1.
         raise ParameterError(f"channel {x.name!r}: every block holds NaN samples; give revs_per_block to average "
                              "the blocks clear of the NaN stretches")
     amp = np.sqrt(pw[ok].mean(axis=0))
-    v = a.speed_kmh
+    v = np.array([a.shaft_hz.min(), a.shaft_hz.max()]) / a.shaft_order * _KMH * a.wheel_radius_m  # = a.speed_kmh's
     params = {"shaft_order": shaft_order, "samples_per_rev": spr, "max_order": max_order, "window": window,
               "scaling": scaling, "revs_per_block": L // spr, "overlap": overlap, "nan_blocks": n_nan,
               "order_passband": a.params["order_passband"], "speed_source": speed.source,
