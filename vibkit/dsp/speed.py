@@ -465,10 +465,12 @@ def speed_from_tacho(ch: Channel, *, pulses_per_rev: int, wheel_radius_m: float,
     # sample-quantised edge on either side of the 0.75-period rule, and a median of quantised
     # intervals is itself quantised (3 or 4 samples for a 3.4-sample pulse): see _local_period.
     n_edges = int(idx.size)
-    idx, n_extra = _remove_extra(idx, _local_period(np.diff(idx)))
+    period = _local_period(np.diff(idx))
+    idx, n_extra = _remove_extra(idx, period)
     te = ch.start_time + idx / ch.fs
     d = np.diff(idx)
-    period = _local_period(d)
+    if n_extra:  # else the edges are the same and so is their period (a second pass took 0.4 s an hour)
+        period = _local_period(d)
     n_per = np.maximum(1, np.rint(d / period)).astype(np.int64)
     gap = n_per > max_missing + 1
     n_missing = int(np.sum(np.where(gap, 0, n_per - 1)))
