@@ -14,6 +14,7 @@ import pytest
 from vibkit import analysis
 from vibkit.cli import main
 from vibkit.config import load_config
+from vibkit.errors import ParameterError
 from vibkit.recording import Channel, Recording
 from vibkit.testing import order_locked, runup_profile, tacho_channel
 
@@ -133,3 +134,58 @@ def test_intensity_one_channel_at_a_time_is_the_same(recording: Path) -> None:
                               load=_channel_reader(recording, read))
     assert analysis.jsonable(lazy.to_json()) == analysis.jsonable(analysis.intensity(rec, cfg).to_json())
     assert read == {"GB_Z", "AB_Z"}
+
+
+def test_orders_report_equals_verb(recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The report's order table is `vibkit orders FILE --channel C --json`'s peaks, largest first (issue 15:
+    the report computed its own order spectrum, with its own maximum order and peak separation)."""
+    from vibkit.dsp.speed import speed_reference
+    from vibkit.io import load
+    from vibkit.report import full
+
+    rec, cfg = load(recording), load_config(None)
+    sec = full._orders_section(rec, ["GB_Z", "AB_Z"], cfg, speed_reference(rec, cfg))
+    rows = _table(sec, "Largest order peaks")
+    for name in ("GB_Z", "AB_Z"):
+        got = _cli_json(capsys, "orders", str(recording), "--channel", name)
+        top = sorted(got["peaks"], key=lambda p: -p["amplitude"])[:6]
+        mine = [r for r in rows if r["channel"] == name]
+        assert [r["wheel order"] for r in mine] == [p["order"] for p in top]
+        assert [r["amplitude [m/s^2 peak]"] for r in mine] == [p["amplitude"] for p in top]
+    # the lines of the recording: order 20 and the mesh order 85 on GB_Z
+    gb = [r["wheel order"] for r in rows if r["channel"] == "GB_Z"]
+    assert any(abs(o - 20.0) < 0.05 for o in gb) and any(abs(o - 85.0) < 0.05 for o in gb)
+
+
+def test_orders_extract_and_modes_functions_are_the_verbs(recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`vibkit orders`, `vibkit orders --extract` and `vibkit modes` --json are the analysis functions' to_json
+    with the same options (what `vibkit batch` and notebooks call)."""
+    from vibkit.io import load
+
+    rec, cfg = load(recording), load_config(None)
+    got = _cli_json(capsys, "orders", str(recording), "--channel", "AB_Z", "--cut", "20")
+    res = analysis.orders(rec, cfg, analysis.OrdersOptions(channel="AB_Z", cuts=(20.0,)))
+    assert analysis.jsonable(res.to_json()) == got
+    assert res.headline()["orders_peak_order"] == pytest.approx(20.0, abs=0.05)
+    got = _cli_json(capsys, "orders", str(recording), "--channel", "GB_Z", "--extract", "20,85")
+    res = analysis.extract(rec, cfg, analysis.ExtractOptions(orders=(20.0, 85.0), channel="GB_Z"))
+    assert analysis.jsonable(res.to_json()) == got
+    head = res.headline()
+    assert head["extract_o20_median"] == pytest.approx(0.8, rel=0.03)  # the amplitudes put in
+    assert head["extract_o85_median"] == pytest.approx(2.0, rel=0.03)
+    got = _cli_json(capsys, "modes", str(recording), "--max-order", "16", "--band", "400", "800")
+    res = analysis.modes(rec, cfg, analysis.ModesOptions(max_order=16, band_hz=(400.0, 800.0)))
+    assert analysis.jsonable(res.to_json()) == got
+    # the order lines (20, 40, 85 of the wheel) were removed with the tacho's speed in both
+    assert got["band_hz"] == [400.0, 800.0] and got["channels"] == ["GB_Z", "AB_Z"]
+    assert got["removed_orders"] == pytest.approx([20.0, 40.0, 85.0], abs=0.01)  # as detected in the order spectrum
+    assert analysis.headline("modes", res)["modes_removed_orders"] == "20 40 85"
+
+
+def test_extract_needs_orders_and_says_which_option() -> None:
+    with pytest.raises(ParameterError, match=r"^--extract: give at least one order$"):
+        analysis.ExtractOptions().check()
+    with pytest.raises(ParameterError, match=r"^--bandwidth-hz: bandwidth_hz=0.0 must be a finite number > 0$"):
+        analysis.ExtractOptions(orders=(20.0,), bandwidth_hz=0.0).check()
+    with pytest.raises(ParameterError, match=r"^--band 800 400: need 0 < LO < HI \(Hz\)$"):
+        analysis.ModesOptions(band_hz=(800.0, 400.0)).check()

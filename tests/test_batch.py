@@ -167,3 +167,63 @@ def test_a_config_naming_tacho_and_speed(client, tmp_path: Path) -> None:  # typ
     for verb in ("intensity", "polygon"):
         assert main([verb, str(rec), "--json", str(tmp_path / f"{verb}.json")]) == 0
         assert (tmp_path / "o" / "control_runup" / f"{verb}.json").read_bytes() == (tmp_path / f"{verb}.json").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def two_axis(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """6 s run-up with a tacho and two accelerometers (mode shapes need two), orders 20 and 85."""
+    from vibkit.io.store import write
+
+    speed = runup_profile(80.0, 200.0, 6.0)
+    tacho, _ = tacho_channel(speed, pulses_per_rev=90, fs=5_000.0)
+    gb, _ = order_locked(speed, {20.0: 1.0, 85.0: 0.5}, fs=5_000.0, noise_rms=0.05, seed=3, name="GB_Z")
+    ab, _ = order_locked(speed, {20.0: 0.6}, fs=5_000.0, noise_rms=0.05, seed=4, name="AB_Z")
+    path = tmp_path_factory.mktemp("two") / "run_m.mcap"
+    write(Recording((tacho.replace(metadata={"pulses_per_rev": 90}), gb.replace(direction="z"), ab.replace(direction="z"))),
+          path)
+    return path
+
+
+def test_orders_extract_and_modes_are_the_verbs(two_axis: Path, client, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """orders, extract (orders from --extract-orders) and modes through the batch: each JSON byte for byte the
+    verb's --json, the same numbers as the analysis function, and their headline columns in the row."""
+    from vibkit import analysis
+    from vibkit.config import load_config
+    from vibkit.io import load
+
+    modes_opts = analysis.ModesOptions(max_order=16, band_hz=(300.0, 900.0))
+    out = tmp_path / "o"
+    df = batch.run([two_axis], None, "orders,extract,modes", client, out_dir=out,
+                   options={"extract": analysis.ExtractOptions(orders=(20.0, 85.0)), "modes": modes_opts})
+    assert df["status"].tolist() == ["ok"], df["error"].tolist()
+    verbs = {"orders": ["orders", str(two_axis), "--channel", "GB_Z"],
+             "extract": ["orders", str(two_axis), "--channel", "GB_Z", "--extract", "20,85"],
+             "modes": ["modes", str(two_axis), "--max-order", "16", "--band", "300", "900"]}
+    for name, argv in verbs.items():
+        cli_json = tmp_path / f"{name}.json"
+        assert main([*argv, "--json", str(cli_json)]) == 0
+        assert (out / "run_m" / f"{name}.json").read_bytes() == cli_json.read_bytes(), name
+    rec, cfg = load(two_axis), load_config(None)
+    ex = analysis.extract(rec, cfg, analysis.ExtractOptions(orders=(20.0, 85.0)))
+    assert json.loads((out / "run_m" / "extract.json").read_text()) == analysis.jsonable(ex.to_json())
+    row = df.iloc[0]
+    assert row["extract_o20_median"] == ex.headline()["extract_o20_median"]
+    assert row["extract_o20_median"] == pytest.approx(1.0, rel=0.03) and row["extract_o85_median"] == pytest.approx(0.5, rel=0.03)
+    assert row["orders_peak_order"] == pytest.approx(20.0, abs=0.05)
+    assert row["modes_removed_orders"] == analysis.headline("modes", analysis.modes(rec, cfg, modes_opts))["modes_removed_orders"]
+    assert row["channels_read"] == 3  # the tacho and both accelerometers (modes' shapes)
+    # other extract orders are not a rerun of the same results
+    again = batch.run([two_axis], None, "orders,extract,modes", client, out_dir=out,
+                      options={"extract": analysis.ExtractOptions(orders=(20.0,)), "modes": modes_opts})
+    assert again["skipped"].tolist() == [False] and "extract_o85_median" not in again.columns
+
+
+def test_extract_needs_its_orders(two_axis: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    out = str(tmp_path / "o")
+    assert main(["batch", str(two_axis), "-o", out, "--analyses", "info,extract"]) == 2
+    assert "--analyses extract needs the orders to extract: --extract-orders ORDER[,ORDER...]" in capsys.readouterr().err
+    assert main(["batch", str(two_axis), "-o", out, "--analyses", "extract", "--extract-orders", "20,x"]) == 2
+    assert "--extract-orders: 'x' is not a number" in capsys.readouterr().err
+    assert main(["batch", str(two_axis), "-o", out, "--extract-orders", "20"]) == 2
+    assert "--extract-orders is an option of the extract analysis: add extract to --analyses" in capsys.readouterr().err
+    assert not Path(out).exists()

@@ -13,10 +13,13 @@ which channels a verb analyses without ``--channel`` is a number-changing choice
 analysis       function                   result
 =============  =========================  ==========================
 spectrum       :func:`spectrum`           :class:`SpectrumAnalysis`
+orders         :func:`orders`             :class:`OrdersAnalysis`
+extract        :func:`extract`            :class:`ExtractionAnalysis`
 intensity      :func:`intensity`          ``IntensityResult``
 polygon        :func:`polygon`            :class:`PolygonAnalysis`
 sidebands      :func:`sidebands`          ``SidebandResult``
 fatigue        :func:`fatigue`            ``FatigueResult``
+modes          :func:`modes`              ``OMAResult``
 diagnose       :func:`diagnose`           ``DiagnosisResult``
 =============  =========================  ==========================
 """
@@ -36,12 +39,15 @@ from .errors import ParameterError
 from .recording import Channel, Recording
 from .standards import iso_10816_1
 
-__all__ = ["ANALYSES", "DiagnoseOptions", "FatigueOptions", "IntensityOptions", "PolygonAnalysis", "PolygonOptions",
-           "SidebandOptions", "SpectrumAnalysis", "SpectrumOptions", "diagnose", "fatigue", "headline", "intensity",
-           "jsonable", "polygon", "response_channels", "sidebands", "spectrum", "spectrum_of", "speed_for"]
+__all__ = ["ANALYSES", "DiagnoseOptions", "ExtractOptions", "ExtractionAnalysis", "FatigueOptions", "IntensityOptions",
+           "ModesOptions", "OrdersAnalysis", "OrdersOptions", "PolygonAnalysis", "PolygonOptions", "SidebandOptions",
+           "SpectrumAnalysis", "SpectrumOptions", "diagnose", "extract", "fatigue", "headline", "intensity", "jsonable",
+           "modes", "modes_channels", "orders", "polygon", "response_channels", "sidebands", "spectrum", "spectrum_of",
+           "speed_for"]
 
 #: the analyses of :func:`run_analysis` (and ``vibkit batch --analyses``), in the order they run
-ANALYSES = ("info", "spectrum", "intensity", "polygon", "sidebands", "fatigue", "diagnose")
+ANALYSES = ("info", "spectrum", "orders", "extract", "intensity", "polygon", "sidebands", "fatigue", "modes",
+            "diagnose")
 
 
 def jsonable(obj: Any) -> Any:
@@ -345,6 +351,263 @@ def fatigue(rec: Recording, config: ModelConfig, options: FatigueOptions = Fatig
                           goodman_ultimate_mpa=options.goodman_ultimate_mpa, speed=speed, n_eq=options.n_eq)
 
 
+# -- orders --------------------------------------------------------------------------------------
+#: the default highest order of each reference shaft (``vibkit orders`` without --max-order)
+ORDERS_DEFAULT_MAX = {"wheel": 100.0, "pinion": 50.0, "mesh": 4.0}
+
+
+@dataclass(frozen=True, slots=True)
+class OrdersOptions:
+    """Options of :func:`orders` (the defaults of ``vibkit orders``).
+
+    channel: None takes the first response channel (:func:`response_channels`). max_order: None is
+    wheel 100, pinion 50, mesh 4, at most 0.4 fs / top shaft speed (orders reproduced at every
+    speed). samples_per_rev: None is the power of 2 passing max_order. revs_per_block: None is the
+    whole record in one FFT block. cuts: orders whose amplitude against speed is given (blocks of
+    `map_revs` revolutions). order_map: compute the speed-order map too (for a figure; not in the JSON).
+    """
+
+    channel: str | None = None
+    reference: Literal["wheel", "pinion", "mesh"] = "wheel"
+    max_order: float | None = None
+    samples_per_rev: int | None = None
+    window: str = "flattop"
+    scaling: Literal["peak", "rms"] = "peak"
+    revs_per_block: int | None = None
+    map_revs: int = 32
+    cuts: tuple[float, ...] = ()
+    max_peaks: int = 20
+    order_map: bool = False
+    tacholess: bool = False
+
+    def check(self) -> None:
+        """Refuse bad values with the verb's one line (before a speed reference is computed)."""
+        if self.reference not in ORDERS_DEFAULT_MAX:
+            raise ParameterError(f"--reference {self.reference!r} must be one of {', '.join(ORDERS_DEFAULT_MAX)}")
+        if self.max_order is not None and not self.max_order > 0:
+            raise ParameterError(f"--max-order: max_order={self.max_order!r} must be > 0")
+        if self.map_revs is not None and self.map_revs < 1:
+            raise ParameterError(f"--map-revs: revs_per_block={self.map_revs!r} must be an integer >= 1")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class OrdersAnalysis:
+    """An order spectrum of one channel against one shaft, its peaks over the local floor, the order cuts
+    and (with ``OrdersOptions.order_map``) the speed-order map; ``map_error`` says why there is no map."""
+
+    spectrum: Any  # vibkit.dsp.orders.OrderSpectrum
+    peaks: tuple[Any, ...]  # vibkit.dsp.spectra.Peak
+    cuts: tuple[Any, ...]  # vibkit.dsp.orders.OrderCut
+    order_map: Any  # vibkit.dsp.orders.OrderMap or None
+    map_error: str | None
+    reference: str
+    shaft_order: float
+    max_order: float
+    samples_per_rev: int
+    upsample: int
+    speed: Any
+    options: OrdersOptions
+
+    def to_json(self) -> dict[str, Any]:
+        o = self.spectrum
+        return {"channel": o.channel, "reference": self.reference, "orders": o.orders, "amplitude": o.amplitude,
+                "peaks": [{"order": p.position, "amplitude": p.amplitude, "prominence_db": p.prominence_db}
+                          for p in self.peaks],
+                "speed_kmh": {"min": o.speed_kmh[0], "max": o.speed_kmh[1]},
+                "unit": o.unit, "scaling": o.scaling, "window": o.window, "resolution_orders": o.resolution_orders,
+                "shaft_order": self.shaft_order, "speed_source": self.speed.source,
+                "samples_per_rev": self.samples_per_rev, "upsample": self.upsample,
+                "order_passband": o.params["order_passband"],
+                "cuts": [{"order": c.order, "bandwidth_orders": c.bandwidth_orders, "speed_kmh": c.speed_kmh,
+                          "amplitude": c.amplitude, "blocks": c.counts} for c in self.cuts]}
+
+    def headline(self) -> dict[str, Any]:
+        top = max(self.peaks, key=lambda p: p.amplitude, default=None)
+        return {"orders_channel": self.spectrum.channel, "orders_peak_order": top.position if top else None,
+                "orders_peak_amplitude": top.amplitude if top else None}
+
+
+def orders(rec: Recording, config: ModelConfig, options: OrdersOptions = OrdersOptions(), *,
+           speed: Any = None) -> OrdersAnalysis:
+    """Order spectrum of one channel by computed order tracking, with its significant lines and the
+    order cuts (``vibkit orders``); `speed` passes a reference already computed from `rec`."""
+    from .dsp.orders import order_cut, order_map, order_spectrum
+    from .dsp.spectra import find_peaks
+
+    o = options
+    o.check()
+    ch = response_channels(rec, config, [o.channel] if o.channel else None)[0]
+    speed = speed if speed is not None else speed_for(rec, config, tacholess=o.tacholess, channel=ch.name)
+    k = config.drivetrain.shaft_order(o.reference)
+    f_shaft = np.concatenate([speed.wheel_hz[(speed.t >= a) & (speed.t <= b)] for a, b in speed.segments]) * k
+    f_shaft = f_shaft[f_shaft > 0]
+    if not f_shaft.size:
+        raise ParameterError(f"{rec.source_name or 'recording'}: the speed reference holds no positive speed")
+    f_max = float(f_shaft.max())
+    # default: orders reproduced at every speed (cubic interpolation with 2x upsampling is within
+    # 0.6 % up to 0.4 fs); upsampling only when the orders asked for need it
+    max_order = o.max_order if o.max_order is not None else min(ORDERS_DEFAULT_MAX[o.reference], 0.4 * ch.fs / f_max)
+    up = next((u for u in (1, 2, 4) if max_order * f_max <= 0.2 * u * ch.fs), 4)
+    spr = o.samples_per_rev or max(16, 2 ** math.ceil(math.log2(2 * max_order / 0.8)))
+    spec = order_spectrum(ch, speed, shaft_order=k, max_order=max_order, samples_per_rev=spr, window=o.window,
+                          scaling=o.scaling, revs_per_block=o.revs_per_block, upsample=up)
+    sep = max(2, math.ceil(2 * spec.enbw_orders / spec.resolution_orders))
+    peaks = find_peaks(spec.orders, spec.amplitude, min_separation_bins=sep, max_peaks=o.max_peaks)
+    om, map_error = None, None
+    if o.order_map:
+        try:
+            om = order_map(ch, speed, shaft_order=k, max_order=max_order, samples_per_rev=spr,
+                           revs_per_block=o.map_revs, upsample=up)
+        except ParameterError as exc:  # a record too short for blocks of map-revs: no map, said so
+            map_error = str(exc)
+    cuts = tuple(order_cut(ch, speed, order=c, shaft_order=k, samples_per_rev=spr, revs_per_block=o.map_revs,
+                           upsample=up) for c in o.cuts)
+    return OrdersAnalysis(spec, tuple(peaks), cuts, om, map_error, o.reference, k, max_order, spr, up, speed, o)
+
+
+# -- extract (Vold-Kalman order extraction) ------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class ExtractOptions:
+    """Options of :func:`extract` (the defaults of ``vibkit orders --extract``).
+
+    orders: the orders of `reference` to extract jointly (required: ``--extract`` of the verb,
+    ``--extract-orders`` of ``vibkit batch``). channel: None takes the first response channel.
+    fixed_hz: fixed-frequency lines solved with them.
+    """
+
+    orders: tuple[float, ...] = ()
+    channel: str | None = None
+    reference: Literal["wheel", "pinion", "mesh"] = "wheel"
+    bandwidth_hz: float = 2.0
+    fixed_hz: tuple[float, ...] = ()
+    filter_order: int = 2
+    tacholess: bool = False
+
+    def check(self) -> None:
+        """Refuse bad values with the verb's one line (before a speed reference is computed)."""
+        if not self.orders:
+            raise ParameterError("--extract: give at least one order")
+        for v in self.orders:
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"--extract: order {v!r} must be a finite number > 0")
+        bw = self.bandwidth_hz
+        if not (bw is not None and math.isfinite(bw) and bw > 0):
+            raise ParameterError(f"--bandwidth-hz: bandwidth_hz={bw!r} must be a finite number > 0")
+        if self.reference not in ORDERS_DEFAULT_MAX:
+            raise ParameterError(f"--reference {self.reference!r} must be one of {', '.join(ORDERS_DEFAULT_MAX)}")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ExtractionAnalysis:
+    """Vold–Kalman envelopes of the orders of one channel (``extraction``) with the shaft and speed used."""
+
+    extraction: Any  # vibkit.dsp.vold_kalman.OrderExtraction
+    reference: str
+    shaft_order: float
+    speed: Any
+    options: ExtractOptions
+
+    def to_json(self) -> dict[str, Any]:
+        e = self.extraction
+        return {"extracted": [{"order": c.order, "frequency_hz": c.frequency_hz, "reference": c.reference,
+                               "time_s": c.time_s, "amplitude": c.amplitude, "phase_deg": c.phase_deg,
+                               "speed_kmh": c.speed_kmh} for c in e.components],
+                "bandwidth_hz": e.bandwidth_hz, "time_constant_s": e.time_constant_s, "filter_order": e.filter_order,
+                "channel": e.channel, "unit": e.unit, "scaling": "peak", "shaft_order": self.shaft_order,
+                "output_rate_hz": e.params["output_rate_hz"], "speed_source": self.speed.source}
+
+    def headline(self) -> dict[str, Any]:
+        """``extract_channel`` and, per component, its envelope's median and maximum
+        (``extract_o20_median``, ``extract_o20_max``; a fixed line ``extract_578hz_max``)."""
+        out: dict[str, Any] = {"extract_channel": self.extraction.channel}
+        for c in self.extraction.components:
+            name = f"o{c.order:g}" if c.order is not None else f"{c.frequency_hz:g}hz"
+            a = c.amplitude[np.isfinite(c.amplitude)]
+            out[f"extract_{name}_median"] = float(np.median(a)) if a.size else None
+            out[f"extract_{name}_max"] = float(a.max()) if a.size else None
+        return out
+
+
+def extract(rec: Recording, config: ModelConfig, options: ExtractOptions, *, speed: Any = None) -> ExtractionAnalysis:
+    """Envelopes of the given orders (and fixed lines) of one channel, extracted jointly by the
+    Vold–Kalman filter (``vibkit orders --extract``)."""
+    from .dsp.vold_kalman import extract_orders
+
+    o = options
+    o.check()
+    ch = response_channels(rec, config, [o.channel] if o.channel else None)[0]
+    speed = speed if speed is not None else speed_for(rec, config, tacholess=o.tacholess, channel=ch.name)
+    k = config.drivetrain.shaft_order(o.reference)
+    try:
+        e = extract_orders(ch, speed, list(o.orders), shaft_order=k, reference=o.reference, bandwidth_hz=o.bandwidth_hz,
+                           filter_order=o.filter_order, fixed_hz=tuple(o.fixed_hz))
+    except ParameterError as exc:  # name the option the user gave
+        msg = str(exc)
+        if "bandwidth_hz" in msg and "--bandwidth-hz" not in msg:
+            msg = msg.replace("bandwidth_hz=", "--bandwidth-hz ")
+        elif "order" in msg and "Nyquist" in msg:
+            msg = f"--extract: {msg}"
+        raise ParameterError(msg) from None
+    return ExtractionAnalysis(e, o.reference, k, speed, o)
+
+
+# -- modes (operational modal analysis) ----------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class ModesOptions:
+    """Options of :func:`modes` (the defaults of ``vibkit modes`` on one file).
+
+    band_hz: None is max(5, fs/200) to 0.4 fs. channels: None takes the config's ``[channels]
+    response``, else every acceleration channel. use_speed: False identifies without a speed
+    reference (``--no-speed``: no order line removed, movement not tested); without a tacho or speed
+    channel there is none either, unless `tacholess` estimates it from the vibration.
+    """
+
+    band_hz: tuple[float, float] | None = None
+    channels: tuple[str, ...] | None = None
+    max_order: int = 60
+    use_speed: bool = True
+    tacholess: bool = False
+
+    def check(self) -> None:
+        """Refuse bad values with the verb's one line."""
+        if self.band_hz is not None:
+            lo, hi = self.band_hz
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+                raise ParameterError(f"--band {lo:g} {hi:g}: need 0 < LO < HI (Hz)")
+        if self.max_order < 4:
+            raise ParameterError(f"--max-order: max_order={self.max_order!r} must be an integer >= 4")
+
+
+def modes_channels(rec: Recording, config: ModelConfig, names: Sequence[str] | None = None) -> list[str]:
+    """The response channels of :func:`modes`: `names`, else the config's ``[channels] response``, else
+    every acceleration channel (mode shapes over all of them, not only the verticals)."""
+    return list(names) if names else (list(config.channels.response) or [c.name for c in rec.by_role("acceleration")])
+
+
+def modes_speed_wanted(rec: Recording, config: ModelConfig, options: ModesOptions) -> bool:
+    """:func:`modes` uses a speed reference: asked for, and a tacho/speed channel (or ``tacholess``)."""
+    return options.use_speed and (has_speed_channel(rec, config) or options.tacholess)
+
+
+def modes(rec: Recording, config: ModelConfig, options: ModesOptions = ModesOptions(), *, speed: Any = None) -> Any:
+    """Natural frequencies, damping ratios and mode shapes of one run by SSI-cov after the order lines
+    are removed (``vibkit modes FILE``); a ``vibkit.dsp.oma.OMAResult``. `speed` passes a reference
+    already computed from `rec` (used only when :func:`modes_speed_wanted`)."""
+    from .dsp.oma import operational_analysis
+    from .dsp.speed import speed_reference
+
+    o = options
+    o.check()
+    names = modes_channels(rec, config, o.channels)
+    if modes_speed_wanted(rec, config, o):
+        if speed is None:
+            speed = speed_reference(rec, config, vibration_channel=names[0] if names else None)
+    else:
+        speed = None
+    return operational_analysis(rec, config, o.band_hz, channels=names, speed=speed, max_order=o.max_order,
+                                use_speed=False)
+
+
 # -- diagnose ------------------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class DiagnoseOptions:
@@ -380,6 +643,9 @@ def headline(analysis: str, result: Any) -> dict[str, Any]:
     if analysis == "fatigue":
         return {"fatigue_channel": result.channel, "fatigue_damage": result.damage,
                 "fatigue_equivalent_range_mpa": result.equivalent_range_mpa}
+    if analysis == "modes":
+        return {"modes_n": len(result.modes), "modes_freq_hz": " ".join(f"{m.freq_hz:.2f}" for m in result.modes),
+                "modes_removed_orders": " ".join(f"{o:.4g}" for o in result.removed_orders)}
     if analysis == "diagnose":
         return {"diagnose_misfit_before": result.misfit_before, "diagnose_misfit_after": result.misfit_after,
                 "diagnose_findings": " ".join(f.physics for f in result.findings)}

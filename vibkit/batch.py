@@ -34,7 +34,7 @@ import hashlib
 import json
 import logging
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -46,7 +46,8 @@ from .errors import ParameterError, VibkitError, nearest
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
-__all__ = ["DEFAULT_ANALYSES", "RECORDING_SUFFIXES", "check_out_dir", "expand_paths", "parse_analyses", "process_recording", "run"]
+__all__ = ["DEFAULT_ANALYSES", "RECORDING_SUFFIXES", "check_options", "check_out_dir", "expand_paths", "parse_analyses",
+           "process_recording", "run"]
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,7 @@ RECORDING_SUFFIXES = (".mcap", ".uff", ".unv", ".sie", ".rsp", ".rpc", ".csv", "
                       ".mdf", ".txt.gz", ".csv.gz", ".uff.gz")
 _SUMMARY_COLUMNS = ("file", "sha256", "status", "error", "seconds", "skipped", "channels_read")
 _DONE = "_done.json"
-_SPEED_USERS = ("intensity", "polygon", "sidebands", "fatigue")  # take the speed reference when there is one
+_SPEED_USERS = ("orders", "extract", "intensity", "polygon", "sidebands", "fatigue", "modes")  # take the speed reference when there is one
 
 
 def parse_analyses(text: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -181,28 +182,70 @@ def _json_text(obj: Any) -> bytes:
     return (json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n").encode()
 
 
-def _analysis_json(name: str, path: Path, rec: Any, cfg: ModelConfig, speed: Any,
-                   load: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The verb's JSON object and the summary columns of one analysis (`load`: intensity's channel reader)."""
+def check_options(analyses: Sequence[str], options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """`options` (analysis name -> its options dataclass of :mod:`vibkit.analysis`) checked against
+    `analyses`; ``extract`` needs one (the orders to extract have no default)."""
     from . import analysis as A
 
+    kinds = {"spectrum": A.SpectrumOptions, "orders": A.OrdersOptions, "extract": A.ExtractOptions,
+             "intensity": A.IntensityOptions, "polygon": A.PolygonOptions, "sidebands": A.SidebandOptions,
+             "fatigue": A.FatigueOptions, "modes": A.ModesOptions, "diagnose": A.DiagnoseOptions}
+    opts = dict(options or {})
+    for name, o in opts.items():
+        if name not in kinds:
+            raise ParameterError(f"options: {name!r} is not an analysis with options{nearest(name, tuple(kinds))}; "
+                                 f"known: {','.join(kinds)}")
+        if not isinstance(o, kinds[name]):
+            raise ParameterError(f"options[{name!r}] must be a vibkit.analysis.{kinds[name].__name__}, "
+                                 f"got {type(o).__name__}")
+        o_check = getattr(o, "check", None)
+        if o_check is not None:
+            o_check()
+    if "extract" in analyses and "extract" not in opts:
+        raise ParameterError("--analyses extract needs the orders to extract: --extract-orders ORDER[,ORDER...] "
+                             "(Python: options={'extract': ExtractOptions(orders=(20.0,))})")
+    return {k: v for k, v in opts.items() if k in analyses}
+
+
+def _options_key(options: Mapping[str, Any]) -> dict[str, Any]:
+    """`options` as JSON (the resume key: results of other options are not reused)."""
+    import dataclasses
+
+    from .analysis import jsonable
+
+    return {k: jsonable(dataclasses.asdict(v)) for k, v in sorted(options.items())}
+
+
+def _analysis_json(name: str, path: Path, rec: Any, cfg: ModelConfig, speed: Any,
+                   load: Any = None, options: Mapping[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The verb's JSON object and the summary columns of one analysis (`load`: intensity's channel reader;
+    `options`: the analyses' options dataclasses, defaults for those it does not name)."""
+    from . import analysis as A
+
+    kw = {"options": options[name]} if options and name in options else {}
     if name == "info":
         from .cli.info import describe
 
         d = describe(path)
         return d, A.headline("info", d)
     if name == "spectrum":
-        res = A.spectrum(rec, cfg)
+        res = A.spectrum(rec, cfg, **kw)
+    elif name == "orders":
+        res = A.orders(rec, cfg, **kw, speed=speed)
+    elif name == "extract":
+        res = A.extract(rec, cfg, **kw, speed=speed)
     elif name == "intensity":
-        res = A.intensity(rec, cfg, speed=speed, load=load)
+        res = A.intensity(rec, cfg, **kw, speed=speed, load=load)
     elif name == "polygon":
-        res = A.polygon(rec, cfg, speed=speed)
+        res = A.polygon(rec, cfg, **kw, speed=speed)
     elif name == "sidebands":
-        res = A.sidebands(rec, cfg, speed=speed)
+        res = A.sidebands(rec, cfg, **kw, speed=speed)
     elif name == "fatigue":
-        res = A.fatigue(rec, cfg, speed=speed)
+        res = A.fatigue(rec, cfg, **kw, speed=speed)
+    elif name == "modes":
+        res = A.modes(rec, cfg, **kw, speed=speed)
     else:
-        res = A.diagnose(rec, cfg)
+        res = A.diagnose(rec, cfg, **kw)
     return res.to_json(), A.headline(name, res)
 
 
@@ -239,7 +282,8 @@ def _channel_reader(path: Path, read: set[str]) -> Any:
     return load
 
 
-def _channels_needed(skel: Any, cfg: ModelConfig, analyses: Sequence[str]) -> tuple[list[str] | None, dict[str, str]]:
+def _channels_needed(skel: Any, cfg: ModelConfig, analyses: Sequence[str],
+                     options: Mapping[str, Any] | None = None) -> tuple[list[str] | None, dict[str, str]]:
     """The channels `analyses` read, decided on the skeleton (None: every channel), and the analyses
     that cannot run (their one-line error, as the verb gives it: the choice sees every channel)."""
     from . import analysis as A
@@ -247,6 +291,7 @@ def _channels_needed(skel: Any, cfg: ModelConfig, analyses: Sequence[str]) -> tu
 
     need: dict[str, None] = {}
     errors: dict[str, str] = {}
+    opts = dict(options or {})
     if any(a in _SPEED_USERS for a in analyses) and A.has_speed_channel(skel, cfg):
         try:
             need[speed_choice(skel, cfg).channel] = None
@@ -263,8 +308,16 @@ def _channels_needed(skel: Any, cfg: ModelConfig, analyses: Sequence[str]) -> tu
                 continue  # reads its channels one at a time itself (vibration_intensity's load)
             if a == "polygon":
                 need.update(dict.fromkeys(c.name for c in A.response_channels(skel, cfg)))
-            elif a in ("sidebands", "spectrum"):
-                need[A.response_channels(skel, cfg)[0].name] = None
+            elif a in ("sidebands", "spectrum", "orders", "extract"):
+                o = opts.get(a)
+                name = getattr(o, "channel", None)
+                need[A.response_channels(skel, cfg, [name] if name else None)[0].name] = None
+            elif a == "modes":
+                o = opts.get(a)
+                chans = A.modes_channels(skel, cfg, getattr(o, "channels", None))
+                if any(n not in skel for n in chans):
+                    return None, errors  # read whole: the analysis names the absent channel as the verb does
+                need.update(dict.fromkeys(chans))
             elif a == "fatigue":
                 need[A.stress_channel(skel, cfg).name] = None
         except VibkitError as exc:
@@ -273,7 +326,8 @@ def _channels_needed(skel: Any, cfg: ModelConfig, analyses: Sequence[str]) -> tu
 
 
 def process_recording(path: str | Path, out_dir: str | Path | None, stem: str, analyses: Sequence[str],
-                      config: _ConfigSpec, config_fingerprint: str) -> dict[str, Any]:
+                      config: _ConfigSpec, config_fingerprint: str,
+                      options: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Run `analyses` on one recording and write its results; the summary row (never raises for bad input).
 
     A recording whose ``_done.json`` holds the same sha256, config and analyses is not analysed again:
@@ -294,11 +348,14 @@ def process_recording(path: str | Path, out_dir: str | Path | None, stem: str, a
     except OSError as exc:
         row.update(status="error", error=f"{path}: cannot read: {exc.strerror or exc}")
         return row
-    key = {"sha256": row["sha256"], "config": config_fingerprint, "analyses": list(analyses)}
+    key: dict[str, Any] = {"sha256": row["sha256"], "config": config_fingerprint, "analyses": list(analyses)}
+    if options:
+        key["options"] = _options_key(options)
     if folder is not None and (folder / _DONE).is_file():
         with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
             done = json.loads((folder / _DONE).read_text())
-            if all(done.get(k) == v for k, v in key.items()) and done["row"]["status"] == "ok":
+            same = all(done.get(k) == v for k, v in key.items()) and done.get("options") == key.get("options")
+            if same and done["row"]["status"] == "ok":
                 return {**done["row"], "file": str(path), "skipped": True}
     errors: list[str] = []
     try:
@@ -307,7 +364,7 @@ def process_recording(path: str | Path, out_dir: str | Path | None, stem: str, a
             cfg, _cfg_name = config.for_recording(path)
             # an MCAP recording is read with only the channels its analyses use (info reads none)
             skel = _skeleton(path)
-            needed, early = _channels_needed(skel, cfg, analyses) if skel is not None else (None, {})
+            needed, early = _channels_needed(skel, cfg, analyses, options) if skel is not None else (None, {})
             if needed is None:
                 rec = load(path)
             elif needed:
@@ -336,7 +393,7 @@ def process_recording(path: str | Path, out_dir: str | Path | None, stem: str, a
                 if name == "intensity" and skel is not None:  # one channel at a time, on the full description
                     load = _channel_reader(path, read)
                 try:
-                    obj, head = _analysis_json(name, path, skel if load is not None else rec, cfg, speed, load)
+                    obj, head = _analysis_json(name, path, skel if load is not None else rec, cfg, speed, load, options)
                 except VibkitError as exc:
                     errors.append(f"{name}: {exc}")
                     continue
@@ -415,7 +472,8 @@ Progress = Callable[[dict[str, Any], int, int], None]
 
 def run(paths: Iterable[str | Path], config: ModelConfig | str | Path | None = None,
         analyses: str | Sequence[str] | None = None, client: Any = None, *, out_dir: str | Path | None = None,
-        force: bool = False, workers: int | None = None, progress: Progress | None = None) -> pd.DataFrame:
+        force: bool = False, workers: int | None = None, progress: Progress | None = None,
+        options: Mapping[str, Any] | None = None) -> pd.DataFrame:
     """Run `analyses` on every recording of `paths` on a dask cluster; one summary row per recording.
 
     Parameters
@@ -438,6 +496,10 @@ def run(paths: Iterable[str | Path], config: ModelConfig | str | Path | None = N
         Workers of the LocalCluster (default: the machine's cores, at most the number of recordings).
     progress : callable, optional
         Called as ``progress(row, n_done, n_total)`` after each recording.
+    options : mapping, optional
+        Analysis name -> its options dataclass of :mod:`vibkit.analysis` (``{"extract":
+        ExtractOptions(orders=(20.0, 85.0))}``); an analysis not named runs with its verb's defaults.
+        ``extract`` needs one: the orders to extract have no default.
 
     Returns
     -------
@@ -447,10 +509,12 @@ def run(paths: Iterable[str | Path], config: ModelConfig | str | Path | None = N
     Raises
     ------
     ParameterError
-        No recording in `paths`, an unknown analysis, a bad config, an `out_dir` of another batch.
+        No recording in `paths`, an unknown analysis, a bad config, an `out_dir` of another batch,
+        ``extract`` without its options.
     """
     files = expand_paths(paths)
     names = parse_analyses(analyses)
+    opts = check_options(names, options)
     spec = _config_spec(config)
     fingerprint = spec.fingerprint
     out = Path(out_dir) if out_dir is not None else None
@@ -472,7 +536,7 @@ def run(paths: Iterable[str | Path], config: ModelConfig | str | Path | None = N
         from dask.distributed import as_completed
 
         futs = [client.submit(process_recording, str(f), None if out is None else str(out), stem, names, spec, fingerprint,
-                              pure=False, key=f"vibkit-batch-{stem}-{time.monotonic_ns()}")
+                              opts, pure=False, key=f"vibkit-batch-{stem}-{time.monotonic_ns()}")
                 for f, stem in zip(files, _stems(files), strict=True)]
         for fut in as_completed(futs):
             try:

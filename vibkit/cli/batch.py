@@ -31,6 +31,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="config of every recording (default: NAME.toml beside each recording, else the seed gearbox)")
     p.add_argument("--analyses", default=",".join(DEFAULT_ANALYSES), metavar="A,B,...",
                    help=f"comma-separated, of {','.join(ANALYSES)} (default {','.join(DEFAULT_ANALYSES)})")
+    p.add_argument("--extract-orders", default=None, metavar="ORDER[,ORDER...]",
+                   help="the wheel orders the extract analysis extracts jointly (Vold-Kalman, 2 Hz band, on the first "
+                        "response channel; as vibkit orders --extract); required with --analyses ...,extract")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="workers of the local cluster (default: the machine's cores)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -39,6 +42,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help='print {"summary", "n_ok", "n_error", "seconds"} as JSON (or write it to OUT)')
     add_force(p)
     p.set_defaults(func=run)
+
+
+def _options(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
+    """The analyses' options the command line gives: ``--extract-orders`` for extract."""
+    if args.extract_orders is None:
+        return {}
+    if "extract" not in names:
+        raise ParameterError("--extract-orders is an option of the extract analysis: add extract to --analyses")
+    from ..analysis import ExtractOptions
+    from .orders_extract import parse_orders
+
+    return {"extract": ExtractOptions(orders=tuple(parse_orders(args.extract_orders, option="--extract-orders")))}
 
 
 def connect(address: str) -> Any:
@@ -62,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.scheduler:
         raise ParameterError("--workers sets the size of a local cluster; the cluster of --scheduler has its own workers")
     names = batch.parse_analyses(args.analyses)
+    options = batch.check_options(names, _options(args, names))
     files = batch.expand_paths(args.paths)  # refused before a cluster starts
     out = Path(args.out)
     batch.check_out_dir(out, args.config, force=args.force)
@@ -98,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"vibkit batch: {row['file']}: {row['error']}", file=sys.stderr)
 
         try:
-            df = batch.run(files, args.config, names, client, out_dir=out, force=args.force, progress=progress)
+            df = batch.run(files, args.config, names, client, out_dir=out, force=args.force, progress=progress,
+                           options=options)
         finally:
             if bar is not None:
                 bar.close()

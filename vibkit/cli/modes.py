@@ -8,12 +8,12 @@ modes tracked across them, with their frequency shift (keys ``runs`` and ``track
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from ..analysis import ModesOptions, modes, modes_channels, modes_speed_wanted
 from ..config import ModelConfig
 from ..errors import ParameterError
 from ..io.atomic import check_output
@@ -72,42 +72,45 @@ def _torque_nm(rec: Recording, cfg: ModelConfig) -> float | None:
         return None
 
 
-def _speed(rec: Recording, cfg: ModelConfig, args: argparse.Namespace, channel: str):  # type: ignore[no-untyped-def]
+def options_from(args: argparse.Namespace) -> ModesOptions:
+    """The analysis options of ``vibkit modes`` (the same for every file)."""
+    return ModesOptions(band_hz=tuple(args.band) if args.band else None,  # type: ignore[arg-type]
+                        channels=tuple(args.channels) if args.channels else None, max_order=args.max_order,
+                        use_speed=not args.no_speed, tacholess=args.tacholess)
+
+
+def _speed(rec: Recording, cfg: ModelConfig, opts: ModesOptions):  # type: ignore[no-untyped-def]
+    """The speed reference :func:`vibkit.analysis.modes` will use (said on stderr), or None (a warning
+    when the recording has none to give)."""
     from ..dsp.speed import speed_reference
     from ._common import announce_speed
 
-    if args.no_speed:
+    if not opts.use_speed:
         return None
-    cm = cfg.channels
-    if cm.tacho or cm.speed or rec.by_role("tacho") or rec.by_role("speed") or args.tacholess:
-        announce_speed(rec, cfg, vibration_channel=channel)
-        return speed_reference(rec, cfg, vibration_channel=channel)
+    names = modes_channels(rec, cfg, opts.channels)
+    if modes_speed_wanted(rec, cfg, opts):
+        announce_speed(rec, cfg, vibration_channel=names[0] if names else None)
+        return speed_reference(rec, cfg, vibration_channel=names[0] if names else None)
     sys.stderr.write(f"vibkit modes: warning: {rec.source_name or 'recording'}: no tacho or speed channel: order lines "
                      "are not removed and movement with speed is not tested (--tacholess estimates the speed)\n")
     return None
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..dsp.oma import operational_analysis, track_modes
+    from ..dsp.oma import track_modes
 
     for target in (args.json, args.png):
         if target and target != "-":
             check_output(Path(target), overwrite=args.force, sources=tuple(Path(f) for f in args.file))
-    if args.band is not None:
-        lo, hi = args.band
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            raise ParameterError(f"--band {lo:g} {hi:g}: need 0 < LO < HI (Hz)")
-    if args.max_order < 4:
-        raise ParameterError(f"--max-order: max_order={args.max_order!r} must be an integer >= 4")
+    opts = options_from(args)
+    opts.check()
     cfg = config_from(args)
     results, torques = [], []
     for f in args.file:
         rec = open_recording(f, args.format, fs=args.fs)
-        names = args.channels or list(cfg.channels.response) or [c.name for c in rec.by_role("acceleration")]
-        speed = _speed(rec, cfg, args, names[0]) if names else None
+        speed = _speed(rec, cfg, opts)
         try:
-            res = operational_analysis(rec, cfg, tuple(args.band) if args.band else None, channels=names, speed=speed,
-                                       max_order=args.max_order)
+            res = modes(rec, cfg, opts, speed=speed)
         except ParameterError as exc:
             raise ParameterError(f"{f}: {exc}" if not str(exc).startswith(str(f)) else str(exc)) from None
         results.append(res)

@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 import numpy as np
 
+from ..analysis import OrdersOptions, orders
 from ..config import ModelConfig
-from ..dsp.orders import order_cut, order_map, order_spectrum
-from ..dsp.spectra import find_peaks
-from ..errors import ParameterError
 from ._common import (
     add_config,
     add_figure,
@@ -25,8 +22,6 @@ from ._common import (
 )
 from .intensity import check_outputs
 from .polygon import add_speed_args, wheel_speed
-
-_DEFAULT_MAX = {"wheel": 100.0, "pinion": 50.0, "mesh": 4.0}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -77,45 +72,33 @@ def _lines(cfg: ModelConfig, reference: str, max_order: float) -> list[tuple[str
     return [(n, o) for n, o in out if o <= max_order]
 
 
+def options_from(args: argparse.Namespace) -> OrdersOptions:
+    """The analysis options of ``vibkit orders`` (without --extract)."""
+    return OrdersOptions(channel=args.channel, reference=args.reference, max_order=args.max_order,
+                         samples_per_rev=args.samples_per_rev, window=args.window, scaling=args.scaling,
+                         revs_per_block=args.revs_per_block, map_revs=args.map_revs, cuts=tuple(args.cut or ()),
+                         max_peaks=args.max_peaks, order_map=bool(args.png), tacholess=args.tacholess)
+
+
 def run(args: argparse.Namespace) -> int:
     check_outputs(args)
-    if args.max_order is not None and not args.max_order > 0:
-        raise ParameterError(f"--max-order: max_order={args.max_order!r} must be > 0")
-    if args.map_revs is not None and args.map_revs < 1:
-        raise ParameterError(f"--map-revs: revs_per_block={args.map_revs!r} must be an integer >= 1")
+    opts = options_from(args)
+    opts.check()
     if args.extract is not None:  # a bad --extract is refused before the speed is computed
-        from .orders_extract import parse_orders, run_extract
+        from .orders_extract import extract_options, run_extract
 
-        parse_orders(args.extract)
+        extract_options(args).check()
     cfg = config_from(args)
     rec = open_recording(args.file, args.format, fs=args.fs)
     ch = rec.channel(args.channel)
     speed = wheel_speed(rec, cfg, tacholess=args.tacholess, channel=ch.name)
-    k = cfg.drivetrain.shaft_order(args.reference)
     if args.extract is not None:
-        return run_extract(args, ch, speed, k)
-    f_shaft = np.concatenate([speed.wheel_hz[(speed.t >= a) & (speed.t <= b)] for a, b in speed.segments]) * k
-    f_shaft = f_shaft[f_shaft > 0]
-    if not f_shaft.size:
-        raise ParameterError(f"{args.file}: the speed reference holds no positive speed")
-    f_max = float(f_shaft.max())
-    # default: orders reproduced at every speed (cubic interpolation with 2x upsampling is within
-    # 0.6 % up to 0.4 fs); upsampling only when the orders asked for need it
-    max_order = args.max_order if args.max_order is not None else min(_DEFAULT_MAX[args.reference], 0.4 * ch.fs / f_max)
-    up = next((u for u in (1, 2, 4) if max_order * f_max <= 0.2 * u * ch.fs), 4)
-    spr = args.samples_per_rev or max(16, 2 ** math.ceil(math.log2(2 * max_order / 0.8)))
-    o = order_spectrum(ch, speed, shaft_order=k, max_order=max_order, samples_per_rev=spr, window=args.window,
-                       scaling=args.scaling, revs_per_block=args.revs_per_block, upsample=up)
-    sep = max(2, math.ceil(2 * o.enbw_orders / o.resolution_orders))
-    peaks = find_peaks(o.orders, o.amplitude, min_separation_bins=sep, max_peaks=args.max_peaks)
-    om = None
-    try:
-        om = order_map(ch, speed, shaft_order=k, max_order=max_order, samples_per_rev=spr, revs_per_block=args.map_revs,
-                       upsample=up)
-    except ParameterError as exc:  # a record too short for blocks of map-revs: no map, said so
-        sys.stderr.write(f"vibkit orders: warning: no order map: {exc}\n")
-    cuts = [order_cut(ch, speed, order=c, shaft_order=k, samples_per_rev=spr, revs_per_block=args.map_revs,
-                      upsample=up) for c in (args.cut or [])]
+        return run_extract(args, rec, cfg, speed)
+    res = orders(rec, cfg, opts, speed=speed)
+    o, peaks, om, cuts, k = res.spectrum, list(res.peaks), res.order_map, res.cuts, res.shaft_order
+    max_order = res.max_order
+    if res.map_error is not None:
+        sys.stderr.write(f"vibkit orders: warning: no order map: {res.map_error}\n")
     lines = _lines(cfg, args.reference, max_order)
     if args.png:
         import matplotlib.pyplot as plt
@@ -134,15 +117,7 @@ def run(args: argparse.Namespace) -> int:
             i += 1
         save_figure(fig, args.png, force=args.force)
     if args.json:
-        out = {"channel": o.channel, "reference": args.reference, "orders": o.orders, "amplitude": o.amplitude,
-               "peaks": [{"order": p.position, "amplitude": p.amplitude, "prominence_db": p.prominence_db} for p in peaks],
-               "speed_kmh": {"min": o.speed_kmh[0], "max": o.speed_kmh[1]},
-               "unit": o.unit, "scaling": o.scaling, "window": o.window, "resolution_orders": o.resolution_orders,
-               "shaft_order": k, "speed_source": speed.source, "samples_per_rev": spr, "upsample": up,
-               "order_passband": o.params["order_passband"],
-               "cuts": [{"order": c.order, "bandwidth_orders": c.bandwidth_orders, "speed_kmh": c.speed_kmh,
-                         "amplitude": c.amplitude, "blocks": c.counts} for c in cuts]}
-        emit_json(out, args.json, force=args.force)
+        emit_json(res.to_json(), args.json, force=args.force)
     if args.json != "-":
         w = sys.stdout.write
         w(f"{o.channel}: order spectrum ({args.reference}, {k:.4g} wheel orders per revolution) [{o.unit}], "

@@ -10,47 +10,43 @@ import argparse
 import math
 import sys
 
+from ..analysis import ExtractOptions, extract
+from ..config import ModelConfig
 from ..dsp.speed import SpeedReference
-from ..dsp.vold_kalman import extract_orders
 from ..errors import ParameterError
-from ..recording import Channel
+from ..recording import Recording
 from ._common import emit_json, save_figure
 
-__all__ = ["parse_orders", "run_extract"]
+__all__ = ["extract_options", "parse_orders", "run_extract"]
 
 
-def parse_orders(text: str) -> list[float]:
-    """``"20,20.5"`` -> [20.0, 20.5]; a bad item is refused naming --extract."""
+def parse_orders(text: str, *, option: str = "--extract") -> list[float]:
+    """``"20,20.5"`` -> [20.0, 20.5]; a bad item is refused naming `option`."""
     out = []
     for item in str(text).split(","):
         item = item.strip()
         try:
             v = float(item)
         except ValueError:
-            raise ParameterError(f"--extract: {item!r} is not a number (give ORDER[,ORDER...], e.g. 20,20.5)") from None
+            raise ParameterError(f"{option}: {item!r} is not a number (give ORDER[,ORDER...], e.g. 20,20.5)") from None
         if not (math.isfinite(v) and v > 0):
-            raise ParameterError(f"--extract: order {item!r} must be a finite number > 0")
+            raise ParameterError(f"{option}: order {item!r} must be a finite number > 0")
         out.append(v)
     if not out:
-        raise ParameterError("--extract: give at least one order")
+        raise ParameterError(f"{option}: give at least one order")
     return out
 
 
-def run_extract(args: argparse.Namespace, ch: Channel, speed: SpeedReference, shaft_order: float) -> int:
-    orders = parse_orders(args.extract)
-    bw = args.bandwidth_hz
-    if not (bw is not None and math.isfinite(bw) and bw > 0):
-        raise ParameterError(f"--bandwidth-hz: bandwidth_hz={bw!r} must be a finite number > 0")
-    try:
-        e = extract_orders(ch, speed, orders, shaft_order=shaft_order, reference=args.reference, bandwidth_hz=bw,
-                           fixed_hz=tuple(args.fixed_hz or ()))
-    except ParameterError as exc:  # name the option the user gave
-        msg = str(exc)
-        if "bandwidth_hz" in msg and "--bandwidth-hz" not in msg:
-            msg = msg.replace("bandwidth_hz=", "--bandwidth-hz ")
-        elif "order" in msg and "Nyquist" in msg:
-            msg = f"--extract: {msg}"
-        raise ParameterError(msg) from None
+def extract_options(args: argparse.Namespace) -> ExtractOptions:
+    """The analysis options of ``vibkit orders --extract`` (a bad item refused naming --extract)."""
+    return ExtractOptions(orders=tuple(parse_orders(args.extract)), channel=args.channel, reference=args.reference,
+                          bandwidth_hz=args.bandwidth_hz, fixed_hz=tuple(args.fixed_hz or ()),
+                          tacholess=args.tacholess)
+
+
+def run_extract(args: argparse.Namespace, rec: Recording, cfg: ModelConfig, speed: SpeedReference) -> int:
+    res = extract(rec, cfg, extract_options(args), speed=speed)
+    e, shaft_order = res.extraction, res.shaft_order
     if args.png:
         import matplotlib.pyplot as plt
 
@@ -61,13 +57,7 @@ def run_extract(args: argparse.Namespace, ch: Channel, speed: SpeedReference, sh
         plot_extraction(e, ax=axes[1], x="speed")
         save_figure(fig, args.png, force=args.force)
     if args.json:
-        out = {"extracted": [{"order": c.order, "frequency_hz": c.frequency_hz, "reference": c.reference,
-                              "time_s": c.time_s, "amplitude": c.amplitude, "phase_deg": c.phase_deg,
-                              "speed_kmh": c.speed_kmh} for c in e.components],
-               "bandwidth_hz": e.bandwidth_hz, "time_constant_s": e.time_constant_s, "filter_order": e.filter_order,
-               "channel": e.channel, "unit": e.unit, "scaling": "peak", "shaft_order": shaft_order,
-               "output_rate_hz": e.params["output_rate_hz"], "speed_source": speed.source}
-        emit_json(out, args.json, force=args.force)
+        emit_json(res.to_json(), args.json, force=args.force)
     if args.json != "-":
         w = sys.stdout.write
         w(f"{e.channel}: Vold-Kalman extraction ({args.reference}, {shaft_order:.4g} wheel orders per revolution), "

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -127,25 +126,21 @@ def _stft_section(rec: Recording, names: Sequence[str], config: ModelConfig, spe
 
 
 def _orders_section(rec: Recording, names: Sequence[str], config: ModelConfig, speed: Any) -> Section:
-    from ..dsp.orders import order_spectrum
-    from ..dsp.spectra import find_peaks
+    from ..analysis import OrdersOptions, orders
     from .spectra import plot_order_spectrum
 
     figs, rows = [], []
     for n in names:
-        ch = rec[n]
-        # up to the mesh order and its sidebands, but only orders reproduced at every speed (as `vibkit orders`:
-        # cubic interpolation, with 2x/4x upsampling when needed, is within 0.6 % up to 0.4 fs)
-        f_max = float(speed.wheel_hz.max())
-        max_order = min(1.4 * config.drivetrain.gear_teeth, 0.4 * ch.fs / f_max)
-        up = next((u for u in (1, 2, 4) if max_order * f_max <= 0.2 * u * ch.fs), 4)
-        spr = max(16, 2 ** math.ceil(math.log2(2 * max_order / 0.8)))
-        o = order_spectrum(ch, speed, max_order=max_order, samples_per_rev=spr, upsample=up)
-        peaks = find_peaks(o.orders, o.amplitude)
-        figs.append((f"{n}: wheel-order spectrum", _fig(plot_order_spectrum, o, peaks=peaks[:10])))
+        # the analysis layer's orders: the numbers of `vibkit orders FILE --channel n` (wheel, its defaults)
+        res = orders(rec, config, OrdersOptions(channel=n, tacholess=True), speed=speed)
+        o, peaks = res.spectrum, list(res.peaks)
+        figs.append((f"{n}: wheel-order spectrum ({o.window}, {o.scaling}), resolution {o.resolution_orders:.3g} orders, "
+                     f"up to order {res.max_order:.4g}", _fig(plot_order_spectrum, o, peaks=peaks[:10])))
         rows += [{"channel": n, "wheel order": p.position, f"amplitude [{o.unit}]": p.amplitude}
                  for p in sorted(peaks, key=lambda p: -p.amplitude)[:6]]
-    return Section("Order spectra (wheel)", (), tables=(("Largest order peaks", rows),), figures=figs)
+    note = ("Each order spectrum is that of `vibkit orders FILE --channel C` (same defaults: flattop, peak, "
+            "orders up to 100 or those reproduced at every speed).")
+    return Section("Order spectra (wheel)", (note,), tables=(("Largest order peaks", rows),), figures=figs)
 
 
 def _result_section(result: Any) -> Section:
