@@ -189,3 +189,17 @@ def test_extract_needs_orders_and_says_which_option() -> None:
         analysis.ExtractOptions(orders=(20.0,), bandwidth_hz=0.0).check()
     with pytest.raises(ParameterError, match=r"^--band 800 400: need 0 < LO < HI \(Hz\)$"):
         analysis.ModesOptions(band_hz=(800.0, 400.0)).check()
+
+
+def test_report_extraction_is_the_verbs(recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The report's order-extraction section states the band and time constant of
+    `vibkit orders FILE --channel C --extract ORDERS` (vibkit.analysis.extract, one function for both)."""
+    from vibkit.dsp.speed import speed_reference
+    from vibkit.io import load
+    from vibkit.report.modes import extraction_section
+
+    rec, cfg = load(recording), load_config(None)
+    sec = extraction_section(rec, ["GB_Z"], cfg, speed_reference(rec, cfg))
+    got = _cli_json(capsys, "orders", str(recording), "--channel", "GB_Z", "--extract", "20,85")
+    assert f"{got['bandwidth_hz']:g} Hz (-3 dB) band, time constant {got['time_constant_s']:.3g} s" in sec.paragraphs[0]
+    assert "Wheel orders 20, 85 of GB_Z" in sec.paragraphs[0]

@@ -2,8 +2,10 @@
 
 :func:`plot_stabilisation` draws an :class:`~vibkit.dsp.oma.OMAResult`'s diagram;
 :func:`modes_section` and :func:`extraction_section` are the full report's sections (computed
-by the same library functions as ``vibkit modes`` and ``vibkit orders --extract``, with their
-defaults). :func:`match_config_modes` pairs identified modes with the config's ``[[modes]]``.
+by :func:`vibkit.analysis.modes` and :func:`vibkit.analysis.extract`, the functions of ``vibkit modes`` and
+``vibkit orders --extract``: the modes with model orders to 40 and a band around the config's ``[[modes]]``,
+``vibkit modes FILE --max-order 40 --band LO HI``). :func:`match_config_modes` pairs identified modes with the
+config's ``[[modes]]``.
 """
 
 from __future__ import annotations
@@ -100,7 +102,7 @@ def modes_section(rec: Recording, config: ModelConfig, speed: SpeedReference | N
     """The report's operational-modes section (``vibkit modes`` with its defaults)."""
     import matplotlib.pyplot as plt
 
-    from ..dsp.oma import operational_analysis
+    from ..analysis import ModesOptions, modes
 
     if band is None and config.modes:  # around the modes the analyst knows
         fs = min(c.fs for c in rec if c.role == "acceleration") if rec.by_role("acceleration") else None
@@ -111,7 +113,7 @@ def modes_section(rec: Recording, config: ModelConfig, speed: SpeedReference | N
         band = (lo, hi) if hi > 1.2 * lo else None
     # model orders to 40 (a report section costs seconds); the lines found in the order spectra are
     # removed too (a polygon order the config does not name would otherwise be taken for a mode)
-    res = operational_analysis(rec, config, band, speed=speed, max_order=40)
+    res = modes(rec, config, ModesOptions(band_hz=band, max_order=40, tacholess=True), speed=speed)
     fig, ax = plt.subplots(figsize=(10.0, 4.8), constrained_layout=True)
     plot_stabilisation(res, ax=ax)
     paras = [f"Covariance-driven stochastic subspace identification over {', '.join(res.channels)} in "
@@ -137,7 +139,7 @@ def extraction_section(rec: Recording, names: Sequence[str], config: ModelConfig
     """Envelopes of the mesh order and the config's polygon orders on the first response channel."""
     import matplotlib.pyplot as plt
 
-    from ..dsp.vold_kalman import extract_orders
+    from ..analysis import ExtractOptions, extract
     from .extraction import plot_extraction
 
     ch = rec[names[0]]
@@ -145,7 +147,9 @@ def extraction_section(rec: Recording, names: Sequence[str], config: ModelConfig
     f_top = float(speed.wheel_hz.max())
     cand = [float(dt.gear_teeth)] + [float(o) for o in config.excitations.polygon_orders] + [20.0]
     orders = sorted({o for o in cand if o * f_top < 0.45 * ch.fs})
-    e = extract_orders(ch, speed, orders, bandwidth_hz=bandwidth_hz)
+    # the analysis layer's extraction: `vibkit orders FILE --channel C --extract ORDERS --bandwidth-hz B`
+    e = extract(rec, config, ExtractOptions(orders=tuple(orders), channel=ch.name, bandwidth_hz=bandwidth_hz,
+                                            tacholess=True), speed=speed).extraction
     fig, axes = plt.subplots(2, 1, figsize=(9.0, 6.4), constrained_layout=True)
     plot_extraction(e, ax=axes[0], x="time")
     plot_extraction(e, ax=axes[1], x="speed")
