@@ -10,7 +10,9 @@ The record: ``--hours`` of a 10 kHz channel holding wheel order 20 (amplitude 1)
 2. ``extract_orders`` of two orders jointly (20 and 20.5: the complex Hermitian band system is
    built, factored and solved block by block by the compiled kernel, vibkit.dsp._vold_kalman_kernel);
 3. the plain order-tracking pass it replaces: ``angle_resample`` (computed order tracking, 64
-   samples/rev, anti-aliasing on) of the same channel.
+   samples/rev, anti-aliasing on) of the same channel;
+4. one block of the two-order solve (2^18 samples + the overlap) by the compiled kernel and by LAPACK
+   (``scipy.linalg.solveh_banded`` on the same band, what the kernel replaced), and their ratio.
 
 Target (issue 16): one order over 1 h x 10 kHz in under 10 s.
 """
@@ -29,6 +31,35 @@ from vibkit.recording import Channel
 from vibkit.testing import runup_profile
 
 FS = 10_000.0
+
+
+def _one_block(x: np.ndarray, sp: object, bandwidth_hz: float, t_cot: float) -> tuple[str, float, str]:
+    """One block of the two-order solve: compiled kernel against LAPACK on the same band (best of 3 each)."""
+    from scipy.linalg import solveh_banded
+
+    from vibkit.dsp import vold_kalman as vk
+    from vibkit.dsp._vold_kalman_kernel import joint_envelopes
+
+    ov = int(np.ceil(10 * vk.time_constant_s(bandwidth_hz) * FS))
+    n = (1 << 18) + 2 * ov
+    t = np.arange(n) / FS
+    revs = sp.wheel_revs_at(t)  # type: ignore[attr-defined]
+    cyc = np.vstack([20.0 * revs, 20.5 * revs])
+    r2 = vk.weighting(bandwidth_hz, FS) ** 2
+    frac = cyc - np.floor(cyc)
+    work: dict = {}
+    joint_envelopes(x[:n], frac, r2, vk._difference_coefficients(2), work)  # compiled, work arrays touched
+    t_k = t_l = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        a = joint_envelopes(x[:n], frac, r2, vk._difference_coefficients(2), work)
+        t_k = min(t_k, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        rhs = (np.exp(-2j * np.pi * frac) * x[None, :n]).T.reshape(-1)
+        b = solveh_banded(vk._band_upper(n, 2, r2, frac), rhs, check_finite=False).reshape(n, 2).T
+        t_l = min(t_l, time.perf_counter() - t0)
+    diff = np.abs(a - b).max() / np.abs(b).max()
+    return ("one 2-order block: kernel", t_k, f"LAPACK {t_l:.3f} s, {t_l / t_k:.2f}x; relative difference {diff:.1e}")
 
 
 def main() -> None:
@@ -64,6 +95,7 @@ def main() -> None:
     ang = angle_resample(ch, sp, samples_per_rev=64)
     t_cot = time.perf_counter() - t0
     rows.append(("angle_resample (COT), 64/rev", t_cot, f"{ang.values.size} angle samples"))
+    rows.append(_one_block(x, sp, args.bandwidth_hz, t_cot))
     print(f"{args.hours:g} h x {FS / 1e3:g} kHz = {n / 1e6:.1f} M samples, bandwidth {args.bandwidth_hz:g} Hz "
           f"(time constant {e.time_constant_s:.3g} s)")
     print(f"{'pass':32s} {'seconds':>8s} {'/ COT':>7s}  note")

@@ -488,7 +488,7 @@ class ExtractOptions:
         if not self.orders:
             raise ParameterError("--extract: give at least one order")
         for v in self.orders:
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"--extract: order {v!r} must be a finite number > 0")
         bw = self.bandwidth_hz
         if not (bw is not None and math.isfinite(bw) and bw > 0):
