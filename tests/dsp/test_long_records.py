@@ -150,16 +150,15 @@ def test_whole_record_block_gets_a_fast_fft_length() -> None:
 
 
 # -- 3 h: the speed channel, tacholess speed, STFT, polygon and mesh sidebands ----------------------
-# One 3 h run-up (100 -> 320 km/h, f_wheel 20.6 -> 65.8 Hz, 4.7e5 wheel revolutions) for all of them.
-# The vibration is sampled at 4096-5120 Hz instead of an eDAQ's 10-25.6 kHz: every method below works
+# One 3 h run-up (100 -> 320 km/h, f_wheel 10.3 -> 32.9 Hz, 2.3e5 wheel revolutions) for all of them.
+# The vibration is sampled at 4096 or 8192 Hz instead of an eDAQ's 10-25.6 kHz: every method below works
 # in orders, or in Hz relative to the line it follows, so what a test needs is that its highest order
-# lies inside the recorded band at the top speed (polygon: 43 orders = 2.8 kHz; the mesh family of a
-# 17-tooth gear: 31 orders = 2 kHz), not the sample rate itself. The gear is the seed's 85/35 with both
-# counts divided by their common factor 5 (17/7: the same ratio 2.43, so the pinion sidebands lie at
-# the same non-integer wheel orders 17 +- 2.43 k), which puts its mesh at 1.1 kHz instead of 5.6 kHz.
+# lies inside the recorded band at the top speed (polygon: order 43 = 1.4 kHz; the seed gear's mesh
+# family, 85 + 6 x 85/35 pinion sidebands + the floor's 4 orders = 104 orders = 3.4 kHz, below
+# 0.45 fs at 8192 Hz), not the sample rate itself; lower rates keep the slow run short.
 T3 = 3 * 3600.0
-FS_MESH = 5120.0
-GEAR = (17, 7)  # (gear_teeth, pinion_teeth)
+FS_MESH = 8192.0
+GEAR = (85, 35)  # the seed gearbox (gear_teeth, pinion_teeth)
 
 
 @pytest.fixture(scope="module")
@@ -169,8 +168,8 @@ def run3h() -> LinearRunup:
 
 @pytest.fixture(scope="module")
 def mesh3h(run3h: LinearRunup):  # type: ignore[no-untyped-def]
-    """``2 (1 + 0.3 cos 2 pi r theta) sin 2 pi 17 theta`` (r = 17/7: AM at the pinion rate, m = 0.3) =
-    the carrier 2 at order 17 and sidebands 2 m / 2 = 0.3 at 17 +- r; 3 h at 5120 Hz, float32 (221 MB)."""
+    """``2 (1 + 0.3 cos 2 pi r theta) sin 2 pi 85 theta`` (r = 85/35: AM at the pinion rate, m = 0.3) =
+    the carrier 2 at order 85 and sidebands 2 m / 2 = 0.3 at 85 +- r; 3 h at 8192 Hz, float32 (354 MB)."""
     z, p = GEAR
     r = z / p
     return run3h.order_locked({float(z): 2.0, z + r: 0.3, z - r: 0.3}, fs=FS_MESH, name="GB_Z")
@@ -192,12 +191,12 @@ def test_three_hours_speed_channel_quantised_and_delayed(run3h: LinearRunup) -> 
 
 @pytest.mark.slow
 def test_three_hours_speed_from_vibration(run3h: LinearRunup, mesh3h) -> None:  # type: ignore[no-untyped-def]
-    """Tacholess speed from the mesh (order 17) over 3 h: within 0.1 %, every frame confident.
+    """Tacholess speed from the mesh (order 85) over 3 h: within 0.1 %, every frame confident.
 
-    0.5 s frames (2 Hz bins: 0.7 % of the 280 Hz line at 100 km/h); the log-parabola through the
-    peak's three bins resolves a fraction of that, and the spline over 1 s averages the rest (measured
-    1.8e-4). The tracker holds the STFT of its search band only (float32): 0.2 GB here, where the whole
-    map and its float64 copies took 1.2 GB."""
+    0.5 s frames (2 Hz bins: 0.23 % of the 874 Hz mesh at 100 km/h); the log-parabola through the peak's
+    three bins resolves a fraction of that, and the spline over 1 s averages the rest (measured 3.6e-5).
+    The tracker holds the STFT of its search band only (float32) and the ridge's back pointers: 0.8 GB
+    traced here, where the whole map and its float64 copies (power, SNR, score) took 4.3 GB."""
     from vibkit.dsp.speed import speed_from_vibration
 
     ref = speed_from_vibration(mesh3h, order=float(GEAR[0]), wheel_radius_m=R, speed_range_kmh=(80.0, 340.0))
@@ -208,20 +207,19 @@ def test_three_hours_speed_from_vibration(run3h: LinearRunup, mesh3h) -> None:  
 @pytest.mark.slow
 def test_three_hours_stft_streamed(run3h: LinearRunup, mesh3h) -> None:  # type: ignore[no-untyped-def]
     """STFT of 3 h in blocks of 2**20 samples equals the STFT of the whole array, and every frame holds
-    the carrier at 17 f_wheel(t) with its amplitude 2 within 0.5 % (flattop: < 0.1 % between bins;
-    the line moves 0.07 Hz = 0.07 bins within a 1 s frame)."""
+    the carrier at 85 f_wheel(t) with its amplitude 2 within 0.5 % (flattop: < 0.1 % between bins;
+    the line moves 0.18 Hz = 0.18 bins within a 1 s frame)."""
     from vibkit.dsp.stft import stft
 
     n, b = mesh3h.n_samples, 1 << 20
     blocks = (mesh3h.data[s:s + b] for s in range(0, n, b))
     nps = int(FS_MESH)
-    sg = stft(blocks, window="flattop", nperseg=nps, hop=nps // 2, fs=FS_MESH, unit="m/s^2", name="GB_Z",
-              n_samples=n)
-    whole = stft(mesh3h, window="flattop", nperseg=nps, hop=nps // 2)
+    sg = stft(blocks, window="flattop", nperseg=nps, hop=nps, fs=FS_MESH, unit="m/s^2", name="GB_Z", n_samples=n)
+    whole = stft(mesh3h, window="flattop", nperseg=nps, hop=nps)
     np.testing.assert_array_equal(sg.amplitude, whole.amplitude)
     del whole
-    assert sg.t.size == (n - nps) // (nps // 2) + 1
-    np.testing.assert_allclose(sg.t, (1 + np.arange(sg.t.size)) * 0.5, rtol=0, atol=1e-9)  # centres, exact
+    assert sg.t.size == (n - nps // 2 - nps) // nps + 1  # whole frames: the first is centred at 1 s (scipy's frame 1)
+    np.testing.assert_allclose(sg.t, 1.0 + np.arange(sg.t.size), rtol=0, atol=1e-9)  # centres, exact
     k = np.rint(GEAR[0] * run3h.wheel_hz_at(sg.t) / sg.resolution_hz).astype(np.int64)
     amp = sg.amplitude[k, np.arange(sg.t.size)]
     assert np.abs(amp / 2.0 - 1).max() < 5e-3
@@ -229,10 +227,10 @@ def test_three_hours_stft_streamed(run3h: LinearRunup, mesh3h) -> None:  # type:
 
 @pytest.mark.slow
 def test_three_hours_polygon_orders(run3h: LinearRunup) -> None:
-    """Polygon orders 3, 8 and 20 of 1, 0.5 and 0.25 m/s^2 over 3 h (4.7e5 wheel revolutions in 9 speed
+    """Polygon orders 3, 8 and 20 of 1, 0.5 and 0.25 m/s^2 over 3 h (2.3e5 wheel revolutions in 9 speed
     classes): exactly these orders, each amplitude within 0.5 % (Hann at integer bins: no scalloping; the
-    interpolation droop at order 20 below 0.1 %, the samples per revolution and upsampling are chosen so
-    order 43 stays within 0.6 %). 4096 Hz holds order 43 at the top speed (2.8 kHz) with upsampling 4."""
+    samples per revolution and the upsampling are chosen so that the interpolation keeps order 43, 1.4 kHz
+    at the top speed, within 0.6 %, and order 20 within 0.1 %)."""
     from vibkit.diagnostics.polygon import polygon_orders
 
     want = {3: 1.0, 8: 0.5, 20: 0.25}
@@ -246,15 +244,14 @@ def test_three_hours_polygon_orders(run3h: LinearRunup) -> None:
 
 @pytest.mark.slow
 def test_three_hours_mesh_sidebands(run3h: LinearRunup, mesh3h) -> None:  # type: ignore[no-untyped-def]
-    """AM at the pinion rate over 3 h: carrier 2 and sidebands A m / 2 = 0.3 at 17 +- 17/7 within 0.5 %,
-    AM index 0.3; the pinion family is significant, the wheel family (17 +- k) empty. Blocks of 7 wheel
-    revolutions' multiples put every sideband on a bin (Hann, no scalloping)."""
+    """AM at the pinion rate over 3 h: carrier 2 and sidebands A m / 2 = 0.3 at 85 +- 85/35 within 0.5 %,
+    AM index 0.3; the pinion family is significant, the wheel family (85 +- k) empty. Blocks of 7 wheel
+    revolutions' multiples (35 / gcd(85, 35)) put every sideband on a bin (Hann, no scalloping)."""
     from vibkit.config import Drivetrain
     from vibkit.diagnostics.sidebands import find_sidebands
 
     z, p = GEAR
-    res = find_sidebands(mesh3h, run3h.speed(), drivetrain=Drivetrain(pinion_teeth=p, gear_teeth=z),
-                         harmonics=(1,), max_k=4)
+    res = find_sidebands(mesh3h, run3h.speed(), drivetrain=Drivetrain(pinion_teeth=p, gear_teeth=z), harmonics=(1,))
     pin, whl = res.family(1, "pinion"), res.family(1, "wheel")
     assert pin.carrier_amplitude == pytest.approx(2.0, rel=5e-3)
     for s in pin.sidebands:
