@@ -783,11 +783,20 @@ def refine_speed(ref: SpeedReference, ch: Channel, *, order: float, rel_band: fl
     nperseg = round(_check_positive("frame_s", frame_s) * ch.fs)
     if nperseg > ch.n_samples or nperseg < 16:
         return ref
-    from .stft import stft
+    from .stft import _stft_map, as_source
 
-    sg = stft(ch, window="hann", nperseg=nperseg, hop=max(1, nperseg // 4), scaling="psd")
-    f, tf = sg.frequency_hz, np.asarray(sg.t, np.float64)
-    df = float(f[1] - f[0])
+    # only the bins some frame searches (order x the reference's speed range +- rel_band), float32: on a
+    # 3 h record the whole map and its float64 copy were 12 bytes a bin and frame, of which this is a band
+    f_all = np.fft.rfftfreq(nperseg, 1.0 / ch.fs)
+    f_lo = order * float(ref.wheel_hz.min()) * (1 - rel_band)
+    f_hi = min(order * float(ref.wheel_hz.max()) * (1 + rel_band), 0.95 * ch.fs / 2)
+    cols = np.flatnonzero((f_all >= f_lo) & (f_all <= f_hi))
+    if cols.size < 8:
+        _log.info("refine_speed: order %g on %s lies outside the recorded band; reference kept", order, ch.name)
+        return ref
+    tf, f, P_all, _, _ = _stft_map(as_source(ch, fs=None, unit=None, name=None), "hann", nperseg,
+                                   max(1, nperseg // 4), "psd", cols=slice(int(cols[0]), int(cols[-1]) + 1))
+    df = float(f_all[1] - f_all[0])
     inside = np.zeros(tf.size, bool)
     half = nperseg / (2 * ch.fs)
     for a, b in ref.segments:
@@ -795,13 +804,12 @@ def refine_speed(ref: SpeedReference, ch: Channel, *, order: float, rel_band: fl
     f_ref = order * ref.wheel_hz_at(tf)
     ratio = np.full(tf.size, np.nan)
     conf = np.zeros(tf.size)
-    P_all = np.asarray(sg.amplitude, np.float64)
     for j in np.flatnonzero(inside & (f_ref > 0)):
         lo, hi = f_ref[j] * (1 - rel_band), min(f_ref[j] * (1 + rel_band), 0.95 * ch.fs / 2)
         ib = np.flatnonzero((f >= lo) & (f <= hi))
         if ib.size < 8:
             continue
-        P = P_all[ib, j]
+        P = P_all[j, ib].astype(np.float64)
         med = float(np.median(P))
         if not med > 0:
             continue
