@@ -183,16 +183,16 @@ class LinearRunup:
         return Channel(name, self._fill(fs, np.uint8, block, level), fs, "V", "tacho", scale=5.0,
                        metadata={"pulses_per_rev": int(pulses_per_rev)})
 
-    def speed_channel(self, *, fs: float = 10.0, quantum_kmh: float = 0.0, delay_s: float = 0.0,
+    def speed_channel(self, *, fs: float = 10.0, step_kmh: float = 0.0, delay_s: float = 0.0,
                       block: int = 1 << 20, name: str = "SPEED") -> Channel:
         """Vehicle speed in km/h as a train bus or GPS gives it: sampled at `fs`, rounded to steps of
-        `quantum_kmh` (0: not rounded) and lagging the wheel by `delay_s` (the sample at t holds the
+        `step_kmh` (0: not rounded) and lagging the wheel by `delay_s` (the sample at t holds the
         speed at t - delay_s, the speed at 0 before that)."""
         kmh_per_hz = 2 * np.pi * self.wheel_radius_m * 3.6
 
         def v(t: NDArray[np.float64]) -> NDArray:
             kmh = self.wheel_hz_at(np.maximum(t - delay_s, 0.0)) * kmh_per_hz
-            return np.round(kmh / quantum_kmh) * quantum_kmh if quantum_kmh > 0 else kmh
+            return np.round(kmh / step_kmh) * step_kmh if step_kmh > 0 else kmh
         return Channel(name, self._fill(fs, np.float64, block, v), fs, "km/h", "speed")
 
     def order_locked(self, orders: dict[float, float], *, fs: float = 2048.0, block: int = 1 << 20,

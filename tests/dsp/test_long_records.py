@@ -182,7 +182,7 @@ def test_three_hours_speed_channel_quantised_and_delayed(run3h: LinearRunup) -> 
     what is left is a fraction of the 0.05 km/h rounding, < 5e-4 of 100 km/h (measured 6.7e-5)."""
     from vibkit.dsp.speed import speed_from_channel
 
-    ch = run3h.speed_channel(fs=10.0, quantum_kmh=0.1, delay_s=0.5)
+    ch = run3h.speed_channel(fs=10.0, step_kmh=0.1, delay_s=0.5)
     ref = speed_from_channel(ch, wheel_radius_m=R, delay_s=0.5)
     assert ref.params["gaps"] == [] and ref.params["invalid_samples"] == 0
     assert ref.params["quantum_kmh"] == pytest.approx(0.1, rel=1e-6)
