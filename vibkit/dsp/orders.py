@@ -9,7 +9,8 @@ of the :class:`~vibkit.dsp.speed.SpeedReference` (gaps are never bridged):
    signal holds below fs/2 then folds, at every speed of the segment, only to orders above
    ``samples_per_rev / 2``, which step 3 removes. When ``m`` would exceed 8 (a very wide speed
    range), a zero-delay Kaiser low-pass at ``(m - 1/2) * samples_per_rev * f_min`` is applied in
-   time first;
+   time first. Each chunk of 2**20 angle samples takes the ``m`` of its own slowest speed (at most
+   the segment's);
 2. the sample time of each target angle comes from the exact inverse of the reference's integrated
    (piecewise-linear) rotation frequency; the signal is interpolated there with a local cubic
    B-spline (interpolating, O(n), 4 coefficients per point) — never ``np.interp``, never a global
