@@ -53,6 +53,8 @@ def test_injected_effect_is_named_first_and_fitted(base_config, case) -> None:
     assert res.misfit_after < 0.5 * res.misfit_before
     assert first.misfit_after == res.misfit_after or len(res.findings) > 1
     assert "dB above the model" in first.evidence and "km/h" in first.evidence
+    if case == "mode":  # the operational modal analysis of the measurement is part of the evidence, either way
+        assert "operational modal analysis identifies" in first.evidence, first.evidence
 
 
 @pytest.mark.slow

@@ -16,6 +16,7 @@ acceptance -> calibrate -> fit -> transfer -> diagnose.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ from .acceptance import Verdict, judge, local_misfit
 from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
+from .modal import ModalEvidence, evidence_text, identify, is_modal, modal_components
 from .naming import Candidate, candidates_for, order_scale, torque_candidates
 from .overlay import Comparison, Simulator, check_recordings, compare, recompare
 from .structure import Feature, locate_structure, located_at
@@ -108,7 +110,8 @@ class DiagnosisResult:
                 "calibration": self.calibration.to_json() if self.calibration is not None else None,
                 "recordings": [c.source for c in self.before],
                 "structure": [f.to_json() for f in self.features],
-                "reference": list(self.params.get("reference", ()))}
+                "reference": list(self.params.get("reference", ())),
+                "modal": self.params["modal"].to_json() if self.params.get("modal") is not None else None}
 
     @property
     def misfit_findings(self) -> float:
@@ -126,7 +129,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
              speeds: Sequence[SpeedReference] | None = None, max_terms: int = 3, max_simulations: int = 24, alpha: float = 0.01,
              calibrate_levels: bool = True, reference: Recording | Sequence[Recording] | None = None,
              reference_config: ModelConfig | None = None, progress: Callable[[str], None] | None = None,
-             **compare_options: Any) -> DiagnosisResult:
+             modal: bool = True, **compare_options: Any) -> DiagnosisResult:
     """Locate where `config`'s model and the recording(s) disagree, name and add the missing physics, refit.
 
     Parameters
@@ -160,6 +163,10 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         lowers the misfit. The findings are judged before it; `misfit_after` includes it.
     progress : callable, optional
         Called with a short message at each step.
+    modal : bool
+        Identify the measurement's modes (operational modal analysis, :mod:`vibkit.compare.modal`): a
+        pole the config lacks becomes a component, and every frequency candidate says whether a pole
+        was identified there. Needs two response channels or more (else no modal evidence).
     **compare_options
         Passed to :func:`compare` (frame_s, speed_bin_kmh, ...).
 
@@ -199,6 +206,10 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     n_sims += n
     first_components = locate(before, alpha=alpha)
     first_structure = locate_structure(before, config, alpha=alpha)
+    modes = None
+    if modal:
+        say("identifying the measured modes (operational modal analysis)")
+        modes = identify(before, config)
     cfg, cur, mis = config, before, mis0
     findings: list[Finding] = []
     handled: list[MismatchComponent] = []
@@ -207,7 +218,9 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         # (vibkit.compare.structure), whatever the level error around them; the level ridges of `locate` are
         # reported as unexplained, never named (a model's transfer paths are off by 5-20 dB)
         comps, _feats = first_structure if cur is before else locate_structure(cur, cfg, alpha=alpha)
-        queue = candidate_queue(cfg, cur, comps, handled)
+        if modes is not None:  # the poles the model lacks, after the located lines and resonances
+            comps = [*comps, *modal_components(modes, cfg, cur, comps)]
+        queue = candidate_queue(cfg, cur, comps, handled, modes=modes)
         if not queue:
             break
         accepted = None
@@ -272,18 +285,20 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
     return DiagnosisResult(tuple(findings), mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
                            features=tuple(first_structure[1]),
                            params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha,
-                                       calibrate_levels=calibrate_levels,
+                                       calibrate_levels=calibrate_levels, modal=modes,
                                        reference=tuple(sorted({t.reference for t in config.transfer if t.reference})),
                                        **compare_options), calibration=cal)
 
 
 def candidate_queue(config: ModelConfig, comparisons: Sequence[Comparison], components: Sequence[MismatchComponent],
-                    handled: Sequence[MismatchComponent] = ()) -> list[tuple[MismatchComponent, list[Candidate]]]:
+                    handled: Sequence[MismatchComponent] = (), *, modes: ModalEvidence | None = None
+                    ) -> list[tuple[MismatchComponent, list[Candidate]]]:
     """The components with their ranked candidates, in the order the diagnosis fits them.
 
     A resonance that moves with torque across the runs comes first, then the structure components
     (strongest first) that have candidates and were not handled yet; a wheel's polygon orders are one
-    candidate (:func:`_one_polygon`).
+    candidate (:func:`_one_polygon`). With `modes`, the frequency candidates carry what the operational
+    modal analysis says at their frequency (:func:`vibkit.compare.modal.evidence_text`).
     """
     scale = order_scale(comparisons)
     queue = []
@@ -294,15 +309,44 @@ def candidate_queue(config: ModelConfig, comparisons: Sequence[Comparison], comp
         if any(_near(comp, h) for h in handled):
             continue
         cands = candidates_for(comp, config, comparisons, scale=scale, context=components)
+        if modes is not None:
+            cands = [_with_modal(c, modes) for c in cands]
         if cands:
             queue.append((comp, cands))
+    if tq and modes is not None and modes.tracked:
+        moved = [t for t in modes.tracked if t.shift_pct is not None]
+        if moved:
+            t = max(moved, key=lambda t: abs(t.shift_pct or 0.0))
+            txt = ", ".join(f"{f:.1f} Hz at {lab.replace('_nm', ' N*m')}" for f, lab in zip(t.freq_hz, t.labels, strict=True)
+                            if f is not None)
+            queue[0] = (queue[0][0], [dataclasses.replace(c, evidence=c.evidence + (
+                f"; operational modal analysis tracks a mode {txt} ({t.shift_pct:+.1f} %)")) for c in queue[0][1]])
     return _one_polygon(queue, config.drivetrain.gear_teeth)
+
+
+_MODAL_PHYSICS = ("structural_mode", "wheelset_flexibility", "torque_dependent_stiffness")
+
+
+def _with_modal(cand: Candidate, modes: ModalEvidence) -> Candidate:
+    """`cand` with what the operational modal analysis says at its component's frequency."""
+    comp = cand.component
+    if comp.kind != "frequency" or cand.physics not in _MODAL_PHYSICS:
+        return cand
+    f = float(cand.parameters.get("freq_hz", comp.frequency_hz))  # type: ignore[arg-type]
+    txt = evidence_text(modes, f)
+    if is_modal(comp):  # located by the identification itself: its words replace the level description
+        why = cand.evidence.rsplit("; ", 2)
+        return dataclasses.replace(cand, evidence=f"{txt}, and the config has no mode within 2 %; " + "; ".join(why[-1:]))
+    return dataclasses.replace(cand, evidence=cand.evidence + "; " + txt) if txt else cand
 
 
 def _relocator(comp: MismatchComponent, cand: Candidate, res: FitResult, alpha: float) -> Callable[[], bool]:
     """The detector that located `comp`, run on the model with the fitted term: does it still find it?"""
     if cand.physics == "torque_dependent_stiffness" and comp.z != comp.z:  # located by the torque comparison
         return lambda: bool(torque_candidates(res.config, res.comparisons, modelled_too=True))
+    if is_modal(comp):  # located as a pole the config lacked: does the model now hold a mode there?
+        return lambda: not any(abs(m.freq_hz - comp.frequency_hz) <= max(0.5 * comp.width_hz, 0.02 * comp.frequency_hz)
+                               for m in res.config.modes)
     return lambda: located_at(comp, res.comparisons, res.config, alpha=alpha)
 
 
