@@ -85,6 +85,7 @@ def test_diagnose_json_reports_the_level_refit_and_it_can_be_switched_off(polygo
     assert off["misfit_after"] == pytest.approx(off["findings"][-1]["misfit_after"])
 
 
+@pytest.mark.slow  # a 10 s reference run simulated and a full diagnosis with it: a minute on one core
 def test_diagnose_with_a_reference_run_keeps_the_transfer_curves(polygon_case, tmp_path, capsys) -> None:
     """--reference: a healthy run of the same vehicle (no polygon, another rail) calibrates the rail paths
     first; the polygon is still the finding, and the written config (with [[transfer]]) reproduces misfit_after."""

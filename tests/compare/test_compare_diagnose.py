@@ -90,7 +90,8 @@ def test_explained_recording_gives_no_finding(base_config) -> None:
     assert res.to_json()["findings"] == []
 
 
-@pytest.mark.parametrize("kw", [{"gain": 2.0}, {"radius_factor": 1.005}, {"gain": 2.0, "radius_factor": 0.995}])
+@pytest.mark.parametrize("kw", [{"gain": 2.0}, {"radius_factor": 1.005},
+                                pytest.param({"gain": 2.0, "radius_factor": 0.995}, marks=pytest.mark.slow)])  # both at once: slow run
 def test_wrong_sensitivity_and_wheel_radius_give_no_false_finding(base_config, kw) -> None:
     res = _diag(toy_recording(base_config, fs=10_000.0, seed=5, **kw), base_config)
     assert res.findings == (), [f.evidence for f in res.findings]

@@ -146,6 +146,25 @@ def test_remove_orders_leaves_the_rest() -> None:
     assert res.name == "GB_Z" and res.unit == "m/s^2"
 
 
+
+@pytest.mark.parametrize("orders", [[20.0], [20.0, 20.5, 41.0]])
+def test_channels_recorded_together_share_one_factorisation(orders: list[float]) -> None:
+    """Several channels at once give each channel's own residual (to rounding), one order or several jointly."""
+    sp = _linear(5.0, 15.0)
+    t = _t()
+    th = sp.wheel_revs_at(t)
+    rng = np.random.default_rng(9)
+    chans = [Channel(f"C{k}", (k + 1) * np.cos(2 * np.pi * 20 * th + k) + 0.5 * np.cos(2 * np.pi * 41 * th)
+                     + 0.3 * rng.normal(size=t.size), FS, "m/s^2", "acceleration") for k in range(3)]
+    together = remove_orders(chans, sp, orders, bandwidth_hz=1.0, block=3000)
+    assert [c.name for c in together] == ["C0", "C1", "C2"]
+    for c, r in zip(chans, together, strict=True):
+        alone = remove_orders(c, sp, orders, bandwidth_hz=1.0, block=3000)
+        np.testing.assert_allclose(r.values, alone.values, rtol=0, atol=1e-9 * np.abs(c.values).max())
+    short = Channel("S", chans[0].values[:-5], FS, "m/s^2", "acceleration")
+    with pytest.raises(ParameterError, match="'S': not on the time base of 'C0'"):
+        remove_orders([chans[0], short], sp, orders)
+
 def test_bad_input_names_the_rule() -> None:
     sp = _linear(5.0, 15.0)
     x = Channel("GB_Z", np.zeros(round(T * FS)), FS, "m/s^2", "acceleration")

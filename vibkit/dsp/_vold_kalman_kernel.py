@@ -25,12 +25,12 @@ __all__ = ["joint_envelopes"]
 
 def joint_envelopes(y: NDArray[np.float64], frac: NDArray[np.float64], r2: float, coeffs: NDArray[np.float64],
                     work: dict[str, NDArray[np.complex128]] | None = None) -> NDArray[np.complex128]:
-    """Complex envelopes (K, n) of one block.
+    """Complex envelopes (K, n) of one block, or (m, K, n) for m signals of the same phases.
 
     Parameters
     ----------
-    y : ndarray, shape (n,)
-        The block's samples.
+    y : ndarray, shape (n,) or (m, n)
+        The block's samples; several signals (channels recorded together) share one factorisation.
     frac : ndarray, shape (K, n)
         Carrier phase of each component in cycles, reduced to [0, 1) (``cycles - floor(cycles)``).
     r2 : float
@@ -41,24 +41,27 @@ def joint_envelopes(y: NDArray[np.float64], frac: NDArray[np.float64], r2: float
         Work arrays kept between the blocks of a record (``band``, ``rhs``): memory touched for the
         first time costs a page fault per 4 kB, as much as the whole solve, so a stream reuses it.
     """
+    yy = np.atleast_2d(np.asarray(y, np.float64))
+    m_ = yy.shape[0]
     k_, n = frac.shape
     big, width = k_ * n, k_ * (coeffs.size - 1) + 1
     work = {} if work is None else work
     band, rhs = work.get("band"), work.get("rhs")
-    if band is None or rhs is None or band.shape[0] < big or band.shape[1] != width:
+    if band is None or rhs is None or band.shape[0] < big or band.shape[1] != width or rhs.shape[1] != m_:
         band = work["band"] = np.empty((big, width), np.complex128)
-        rhs = work["rhs"] = np.empty(big, np.complex128)
-    out = np.empty((k_, n), np.complex128)
-    _solve(np.ascontiguousarray(y, np.float64), np.ascontiguousarray(frac, np.float64), float(r2),
+        rhs = work["rhs"] = np.empty((big, m_), np.complex128)
+    out = np.empty((m_, k_, n), np.complex128)
+    _solve(np.ascontiguousarray(yy), np.ascontiguousarray(frac, np.float64), float(r2),
            np.ascontiguousarray(coeffs, np.float64), band, rhs, out)
-    return out
+    return out[0] if np.ndim(y) == 1 else out
 
 
 @numba.njit(cache=True, nogil=True)
 def _solve(y: NDArray[np.float64], frac: NDArray[np.float64], r2: float, coeffs: NDArray[np.float64],
            band: NDArray[np.complex128], b: NDArray[np.complex128], out: NDArray[np.complex128]) -> None:  # pragma: no cover
-    """Build, factor and solve in one pass; the solution in `out` (K, n)."""
+    """Build, factor and solve in one pass; the solution in `out` (m, K, n) for the m rows of `y`."""
     k_, n = frac.shape
+    m_ = y.shape[0]
     p = coeffs.size - 1
     kd = k_ * p
     big = k_ * n
@@ -83,24 +86,26 @@ def _solve(y: NDArray[np.float64], frac: NDArray[np.float64], r2: float, coeffs:
                 col = j + e
                 for d in range(e, m + 1):
                     band[col, d - e] -= band[j, d] * le
-            zj = b[j] * inv
-            b[j] = zj
-            for d in range(1, m + 1):
-                b[j + d] -= band[j, d] * zj
+            for r in range(m_):
+                zj = b[j, r] * inv
+                b[j, r] = zj
+                for d in range(1, m + 1):
+                    b[j + d, r] -= band[j, d] * zj
     # L^H x = z
     for j in range(big - 1, -1, -1):
-        s = b[j]
         m = min(kd, big - 1 - j)
-        for d in range(1, m + 1):
-            s -= band[j, d].conjugate() * b[j + d]
-        b[j] = s / band[j, 0].real
-        out[j % k_, j // k_] = b[j]
+        for r in range(m_):
+            s = b[j, r]
+            for d in range(1, m + 1):
+                s -= band[j, d].conjugate() * b[j + d, r]
+            b[j, r] = s / band[j, 0].real
+            out[r, j % k_, j // k_] = b[j, r]
 
 
 @numba.njit(cache=True, nogil=True)
 def _fill(i: int, frac: NDArray[np.float64], y: NDArray[np.float64], r2: float, coeffs: NDArray[np.float64],
           band: NDArray[np.complex128], b: NDArray[np.complex128], c: NDArray[np.complex128]) -> None:  # pragma: no cover
-    """Columns i K .. i K + K - 1 of the lower band and the right-hand side ``C_k^H y`` at sample i."""
+    """Columns i K .. i K + K - 1 of the lower band and the right-hand sides ``C_k^H y_r`` at sample i."""
     k_, n = frac.shape
     p = coeffs.size - 1
     m = n - p  # rows of A_p
@@ -110,7 +115,8 @@ def _fill(i: int, frac: NDArray[np.float64], y: NDArray[np.float64], r2: float, 
         c[k] = complex(math.cos(ph), math.sin(ph))
     for k in range(k_):
         j = i * k_ + k
-        b[j] = c[k].conjugate() * y[i]
+        for r in range(y.shape[0]):
+            b[j, r] = c[k].conjugate() * y[r, i]
         for d in range(band.shape[1]):
             band[j, d] = 0.0
         for d in range(p + 1):

@@ -342,7 +342,9 @@ def operational_modes(channels: Sequence[Channel], speed: SpeedReference | None 
         if removed:
             from .vold_kalman import remove_orders
 
-            chans = [remove_orders(c, speed, removed, bandwidth_hz=bandwidth_hz) for c in chans]
+            # one factorisation per block for every channel (the filter's matrix depends on the phases only)
+            chans = remove_orders([c if c.n_samples == n else c.with_values(c.values[:n]) for c in chans], speed,
+                                  removed, bandwidth_hz=bandwidth_hz)
     names = tuple(c.name for c in chans)
     y = np.vstack([c.values[:n] for c in chans])
     if not np.isfinite(y).all():

@@ -202,7 +202,7 @@ def _band_upper(n: int, p: int, r2: float, cyc: NDArray[np.float64]) -> NDArray[
 
 def _solve_block(y: NDArray[np.float64], cyc: NDArray[np.float64], r2: float, p: int,
                  cache: dict[str, object]) -> NDArray[np.complex128]:
-    """Complex envelopes (K, n) of one block."""
+    """Complex envelopes (K, n) of one block; (m, K, n) when `y` holds m signals (m, n) of the same phases."""
     from scipy.linalg import cho_solve_banded, cholesky_banded
 
     from ._vold_kalman_kernel import joint_envelopes
@@ -218,11 +218,13 @@ def _solve_block(y: NDArray[np.float64], cyc: NDArray[np.float64], r2: float, p:
             cache[key] = cholesky_banded(ab, check_finite=False)
         cb = cache[key]
         ph = 2 * np.pi * (cyc[0] - np.floor(cyc[0]))
-        rhs = np.empty((n, 2))
-        rhs[:, 0] = y * np.cos(ph)
-        rhs[:, 1] = -y * np.sin(ph)
+        yy = np.atleast_2d(y)
+        rhs = np.empty((n, 2 * yy.shape[0]))
+        rhs[:, 0::2] = (yy * np.cos(ph)).T
+        rhs[:, 1::2] = (-yy * np.sin(ph)).T
         sol = cho_solve_banded((cb, False), rhs, check_finite=False)  # type: ignore[arg-type]
-        return (sol[:, 0] + 1j * sol[:, 1])[None, :]
+        env = (sol[:, 0::2] + 1j * sol[:, 1::2]).T[:, None, :]  # (m, 1, n)
+        return env[0] if y.ndim == 1 else env
     # complex Hermitian band, factored per block: built, factored and solved in one compiled pass
     # (solveh_banded on _band_upper gives the same solution 2-3x slower: LAPACK's per-column call overhead)
     work = cache.setdefault("joint", {})
@@ -237,8 +239,9 @@ def vold_kalman_envelopes(y: NDArray[np.float64], cycles: NDArray[np.float64] | 
 
     Parameters
     ----------
-    y : ndarray, shape (n,)
-        Signal, no NaN.
+    y : ndarray, shape (n,) or (m, n)
+        Signal, no NaN; m signals of one time base (channels recorded together) share each block's
+        factorisation, and the envelopes are then (m, K, n).
     cycles : ndarray, shape (K, n), or callable
         Carrier phase of each component in cycles at each sample, or a function ``(i0, i1) ->
         ndarray (K, i1 - i0)`` giving it block by block (so a long record never holds it whole).
@@ -258,7 +261,7 @@ def vold_kalman_envelopes(y: NDArray[np.float64], cycles: NDArray[np.float64] | 
 
     Returns
     -------
-    ndarray, shape (K, n), complex, or None with a `sink`
+    ndarray, shape (K, n) (or (m, K, n)), complex, or None with a `sink`
         Envelopes ``a_k``; the real component is ``2 Re(a_k exp(j 2 pi cycles_k))``, its peak
         amplitude ``2 |a_k|``.
     """
@@ -266,7 +269,7 @@ def vold_kalman_envelopes(y: NDArray[np.float64], cycles: NDArray[np.float64] | 
     r = weighting(bandwidth_hz, fs, filter_order=p)
     r2 = r * r
     y = np.asarray(y, np.float64)
-    n = y.size
+    n = y.shape[-1]
     if callable(cycles):
         if n_components is None:
             raise ParameterError("n_components must be given with a phase function")
@@ -283,7 +286,7 @@ def vold_kalman_envelopes(y: NDArray[np.float64], cycles: NDArray[np.float64] | 
     if isinstance(block, bool) or not isinstance(block, (int, np.integer)) or block < 16:
         raise ParameterError(f"{block=} must be an integer >= 16 samples")
     ov = math.ceil(_OVERLAP_TAU * time_constant_s(bandwidth_hz, filter_order=p) * fs)
-    out = None if sink is not None else np.empty((k_, n), complex)
+    out = None if sink is not None else np.empty((*y.shape[:-1], k_, n), complex)
     cache: dict[str, object] = {}
     step = max(int(block), 1)
     if n <= step + 2 * ov:  # one block
@@ -291,9 +294,9 @@ def vold_kalman_envelopes(y: NDArray[np.float64], cycles: NDArray[np.float64] | 
     for b0 in range(0, n, step):
         b1 = min(n, b0 + step)
         e0, e1 = max(0, b0 - ov), min(n, b1 + ov)
-        env = _solve_block(y[e0:e1], phase_fn(e0, e1), r2, p, cache)[:, b0 - e0: b1 - e0]
+        env = _solve_block(y[..., e0:e1], phase_fn(e0, e1), r2, p, cache)[..., b0 - e0: b1 - e0]
         if out is not None:
-            out[:, b0:b1] = env
+            out[..., b0:b1] = env
         else:
             sink(b0, b1, env)  # type: ignore[misc]
     return out
@@ -544,25 +547,45 @@ def extract_orders(x: Channel, speed: SpeedReference, orders: Sequence[float] | 
     return OrderExtraction(tuple(comps), x.name, x.unit, float(bandwidth_hz), tau, p, params)
 
 
-def remove_orders(x: Channel, speed: SpeedReference, orders: Sequence[float], *, shaft_order: float = 1.0,
-                  bandwidth_hz: float = 2.0, filter_order: int = 2, fixed_hz: Sequence[float] = (),
-                  block: int = _DEFAULT_BLOCK) -> Channel:
+def remove_orders(x: Channel | Sequence[Channel], speed: SpeedReference, orders: Sequence[float], *,
+                  shaft_order: float = 1.0, bandwidth_hz: float = 2.0, filter_order: int = 2,
+                  fixed_hz: Sequence[float] = (), block: int = _DEFAULT_BLOCK) -> Channel | list[Channel]:
     """`x` with the jointly extracted order waveforms ``2 Re(a_k c_k)`` subtracted (the residual).
 
     Samples outside the valid speed segments are left unchanged. Same parameters and errors as
-    :func:`extract_orders`; the channel keeps its name, unit and rate.
+    :func:`extract_orders`; the channel keeps its name, unit and rate. `x` may be several channels
+    recorded together (one rate, start and length): the filter's matrix depends only on the phases,
+    so each block is factored once for all of them, and a list of residuals is returned (their
+    start times may differ by less than half a sample; the phases are those of the first).
     """
-    ords, fixed, spans, y, p = _prepare(x, speed, orders, shaft_order, fixed_hz, bandwidth_hz, filter_order)
+    chans = [x] if isinstance(x, Channel) else list(x)
+    if not chans:
+        raise ParameterError("remove_orders: no channel given")
+    c0 = chans[0]
+    for c in chans[1:]:
+        if not isinstance(c, Channel) or (c.fs, c.n_samples) != (c0.fs, c0.n_samples) or \
+                abs(c.start_time - c0.start_time) > 0.5 / c0.fs:
+            raise ParameterError(f"channel {getattr(c, 'name', c)!r}: not on the time base of {c0.name!r} "
+                                 f"({c0.fs:g} Hz, {c0.n_samples} samples from {c0.start_time:g} s)")
+    ords, fixed, spans, _, p = _prepare(c0, speed, orders, shaft_order, fixed_hz, bandwidth_hz, filter_order)
+    ys = []
+    for c in chans:
+        if np.isnan(c.values).any():
+            raise ParameterError(f"channel {c.name!r}: {int(np.isnan(c.values).sum())} NaN samples; the Vold–Kalman "
+                                 "filter needs a gap-free record (cut the stretch out first)")
+        ys.append(np.asarray(c.values, np.float64))
+    y = np.vstack(ys)
     res = y.copy()
     k_ = len(ords) + len(fixed)
     for i0, i1 in spans:
-        fn = _phase_fn(x, speed, i0, ords, shaft_order, fixed)
+        fn = _phase_fn(c0, speed, i0, ords, shaft_order, fixed)
 
         def sink(b0: int, b1: int, env: NDArray[np.complex128], i0: int = i0, fn: PhaseFn = fn) -> None:
             cyc = fn(b0, b1)
-            wave = 2.0 * np.real(env * np.exp(2j * np.pi * (cyc - np.floor(cyc)))).sum(axis=0)
-            res[i0 + b0: i0 + b1] -= wave
+            rot = np.exp(2j * np.pi * (cyc - np.floor(cyc)))  # (K, b)
+            res[:, i0 + b0: i0 + b1] -= 2.0 * np.real(env * rot[None]).sum(axis=1)
 
-        vold_kalman_envelopes(y[i0:i1], fn, x.fs, bandwidth_hz=bandwidth_hz, filter_order=p, block=block,
+        vold_kalman_envelopes(y[:, i0:i1], fn, c0.fs, bandwidth_hz=bandwidth_hz, filter_order=p, block=block,
                               sink=sink, n_components=k_)
-    return x.with_values(res)
+    out = [c.with_values(r) for c, r in zip(chans, res, strict=True)]
+    return out[0] if isinstance(x, Channel) else out
