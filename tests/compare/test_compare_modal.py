@@ -63,3 +63,27 @@ def test_identification_of_a_toy_run_finds_its_modes_and_a_run_without_two_chann
     c1 = compare(rec, one, simulator=toy_simulate, speed=speed_of_rec(rec, one))
     ev1 = identify([c1], one)
     assert ev1.runs == (None,) and "at least two response channels" in ev1.notes[0]
+
+
+def test_a_mode_tracked_across_torques_is_the_torque_candidate_when_the_peaks_show_none(
+        base_config, toy_comparison) -> None:
+    from vibkit.dsp.oma import TrackedMode
+
+    df = float(toy_comparison.channels[0].frequency_hz[1] - toy_comparison.channels[0].frequency_hz[0])
+    moved = TrackedMode((578.0, 578.0 + 3 * df), (0.02, 0.02), (1.0, 0.97), 100 * 3 * df / 578.0, ("500_nm", "1500_nm"))
+    still = TrackedMode((405.0, 405.0 + 0.5 * df), (0.02, 0.02), (1.0, 0.99), 0.1, ("500_nm", "1500_nm"))
+    ev = ModalEvidence(runs=((_mode(405.0), _mode(578.0)), (_mode(405.0), _mode(578.0 + 3 * df))),
+                       bands_hz=((25.0, 2000.0),) * 2, notes=(), tracked=(still, moved), torques_nm=(500.0, 1500.0),
+                       tracked_torques_nm=(500.0, 1500.0))
+    queue = candidate_queue(base_config, [toy_comparison, toy_comparison], [], modes=ev)
+    cand = queue[0][1][0]
+    assert cand.physics == "torque_dependent_stiffness" and cand.parameters["mode"] == "housing-2"
+    assert cand.parameters["runs"] == [(500.0, 578.0), (1500.0, 578.0 + 3 * df)]
+    assert "operational modal analysis tracks the mode" in cand.evidence
+    assert queue[0][0].width_hz == pytest.approx(7 * df)
+    # a shift of less than two cells, or a model whose stiffness already follows the torque: no candidate
+    small = ModalEvidence(runs=ev.runs, bands_hz=ev.bands_hz, notes=(), tracked=(still,), torques_nm=ev.torques_nm,
+                          tracked_torques_nm=ev.tracked_torques_nm)
+    assert candidate_queue(base_config, [toy_comparison, toy_comparison], [], modes=small) == []
+    modelled = base_config.replace(structure=base_config.structure.__class__(torque_dependent_stiffness=True))
+    assert candidate_queue(modelled, [toy_comparison, toy_comparison], [], modes=ev) == []

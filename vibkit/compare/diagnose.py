@@ -34,6 +34,7 @@ from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
 from .mismatch import MismatchComponent, locate
 from .modal import ModalEvidence, evidence_text, identify, is_modal, modal_components
+from .modal import torque_candidates as modal_torque_candidates
 from .naming import Candidate, candidates_for, order_scale, torque_candidates
 from .overlay import Comparison, Simulator, check_recordings, compare, recompare
 from .structure import Feature, locate_structure, located_at
@@ -303,6 +304,9 @@ def candidate_queue(config: ModelConfig, comparisons: Sequence[Comparison], comp
     scale = order_scale(comparisons)
     queue = []
     tq = torque_candidates(config, comparisons)  # evidence across recordings at different torques comes first
+    if not tq and modes is not None:  # the peaks show no shift: a mode the identification tracks may
+        tq = modal_torque_candidates(modes, config, comparisons)
+        tq = [c for c in tq if not any(_near(c.component, h) for h in handled)]
     if tq:
         queue.append((tq[0].component, tq))
     for comp in components:
@@ -313,7 +317,7 @@ def candidate_queue(config: ModelConfig, comparisons: Sequence[Comparison], comp
             cands = [_with_modal(c, modes) for c in cands]
         if cands:
             queue.append((comp, cands))
-    if tq and modes is not None and modes.tracked:
+    if tq and modes is not None and modes.tracked and not tq[0].component.source.startswith("operational"):
         moved = [t for t in modes.tracked if t.shift_pct is not None]
         if moved:
             t = max(moved, key=lambda t: abs(t.shift_pct or 0.0))

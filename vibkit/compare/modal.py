@@ -18,7 +18,10 @@ identified modes in three ways (docs/diagnose.md section 3c):
    why it is not an order line; or, where the identification covers the frequency and finds none,
    that it did not.
 3. **Across runs at different torques** the modes are tracked (:func:`vibkit.dsp.oma.track_modes`)
-   and their shifts reported: seed 003's torque-dependent stiffness moves the housing modes.
+   and their shifts reported: seed 003's torque-dependent stiffness moves the housing modes. The
+   shift is added to the evidence of the resonance peaks' torque candidate; where the peaks give
+   none, a tracked mode next to a known one that moves by two frequency cells or more is the
+   ``torque_dependent_stiffness`` candidate itself (:func:`torque_candidates`).
 
 The identification needs two response channels or more; a recording without them, or on which it
 fails, simply gives no modal evidence (said in ``DiagnosisResult.params["modal"]``).
@@ -35,9 +38,10 @@ from ..config import ModelConfig
 from ..dsp.oma import IdentifiedMode, TrackedMode, operational_modes, track_modes
 from ..errors import ParameterError
 from .mismatch import MismatchComponent
+from .naming import NEAR_MODE_REL, Candidate
 from .overlay import Comparison
 
-__all__ = ["ModalEvidence", "identify", "modal_components", "pole_near"]
+__all__ = ["ModalEvidence", "evidence_text", "identify", "modal_components", "pole_near", "torque_candidates"]
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +57,7 @@ class ModalEvidence:
     notes: tuple[str, ...]  # why a run has no identification
     tracked: tuple[TrackedMode, ...] = ()  # across runs at different torques
     torques_nm: tuple[float | None, ...] = ()
+    tracked_torques_nm: tuple[float, ...] = ()  # the mean torque of each run of `tracked`, in its order
 
     def to_json(self) -> dict[str, object]:
         return {"runs": [None if r is None else [m.to_json() for m in r] for r in self.runs],
@@ -85,7 +90,9 @@ def identify(comparisons: Sequence[Comparison], config: ModelConfig) -> ModalEvi
         order = sorted((i for i in ok if torques[i] is not None), key=lambda i: torques[i])  # type: ignore[arg-type, return-value]
         tracked = tuple(track_modes([runs[i] for i in order],  # type: ignore[misc]
                                     labels=[f"{torques[i]:.0f}_nm" for i in order]))
-    return ModalEvidence(tuple(runs), tuple(bands), tuple(notes), tracked, torques)
+        return ModalEvidence(tuple(runs), tuple(bands), tuple(notes), tracked, torques,
+                             tuple(float(torques[i]) for i in order))  # type: ignore[arg-type]
+    return ModalEvidence(tuple(runs), tuple(bands), tuple(notes), (), torques)
 
 
 def pole_near(evidence: ModalEvidence, freq_hz: float, tol_rel: float = FREQ_TOL_REL) -> IdentifiedMode | None:
@@ -150,6 +157,53 @@ def modal_components(evidence: ModalEvidence, config: ModelConfig, comparisons: 
                 width_hz=float(max(2.0 * m.damping_ratio * f, 4 * df)))
             out.append(((-n_runs, -m.n_stable), comp))
     return [c for _, c in sorted(out, key=lambda t: t[0])]
+
+
+def torque_candidates(evidence: ModalEvidence, config: ModelConfig,
+                      comparisons: Sequence[Comparison]) -> list[Candidate]:
+    """``torque_dependent_stiffness`` from a mode the identification tracks across runs at different torques.
+
+    The tracked mode next to a known mode (within 6 %) whose frequency moves by two frequency cells or
+    more from the lowest to the highest torque, while the model's modes are fixed (no
+    ``torque_dependent_stiffness`` in the config): the largest such shift. The component is the band
+    that holds the mode in every run (both frequencies and two cells beyond), as for the resonance
+    peaks' torque comparison (:func:`vibkit.compare.naming.torque_candidates`).
+    """
+    if config.structure.torque_dependent_stiffness or not evidence.tracked or len(evidence.tracked_torques_nm) < 2:
+        return []
+    c0 = comparisons[0].channels[0]
+    df = float(c0.frequency_hz[1] - c0.frequency_hz[0])
+    best = None
+    for t in evidence.tracked:
+        pts = [(tq, f) for tq, f in zip(evidence.tracked_torques_nm, t.freq_hz, strict=True) if f is not None]
+        if len(pts) < 2:
+            continue
+        (t_lo, f_lo), (t_hi, f_hi) = pts[0], pts[-1]
+        near = [m for m in config.modes if abs(m.freq_hz - f_lo) <= NEAR_MODE_REL * m.freq_hz]
+        if not near or t_hi - t_lo <= 0 or abs(f_hi - f_lo) < 2 * df:
+            continue
+        if best is None or abs(f_hi - f_lo) > abs(best[2][-1][1] - best[2][0][1]):
+            best = (min(near, key=lambda m: abs(m.freq_hz - f_lo)), t, pts)
+    if best is None:
+        return []
+    m, t, pts = best
+    (t_lo, f_lo), (t_hi, f_hi) = pts[0], pts[-1]
+    lo = min(comparisons, key=lambda c: abs((c.mean_torque_nm or 0.0) - t_lo))
+    hi = min(comparisons, key=lambda c: abs((c.mean_torque_nm or 0.0) - t_hi))
+    comp = MismatchComponent(
+        kind="frequency", sign="excess", order=math.nan, frequency_hz=float(0.5 * (f_lo + f_hi)), z=math.nan,
+        z_other=math.nan, excess_db=0.0, peak_db=0.0,
+        speed_kmh=(float(lo.speed.speed_kmh.min()), float(hi.speed.speed_kmh.max())), n_bins=0, n_observed=0,
+        model_above_floor_db=math.nan, channels=tuple(c.channel for c in lo.channels),
+        source="operational modal analysis across torques", width_hz=float(abs(f_hi - f_lo) + 4 * df))
+    ev = (f"operational modal analysis tracks the mode next to the known {m.name!r} ({m.freq_hz:.0f} Hz) from "
+          f"{f_lo:.1f} Hz at {t_lo:.0f} N*m to {f_hi:.1f} Hz at {t_hi:.0f} N*m ({t.shift_pct:+.1f} %, MAC "
+          + ", ".join(f"{x:.2f}" for x in t.mac if x is not None)
+          + "), while the model's modes are fixed; a fixed mode cannot move, a mesh/bearing stiffness that grows "
+          "with load can: torque_dependent_stiffness")
+    return [Candidate("torque_dependent_stiffness",
+                      {"mode": m.name, "peaks_hz": {f"{tq:.0f}_nm": f for tq, f in pts},
+                       "runs": [(float(tq), float(f)) for tq, f in pts]}, ev, comp, 0)]
 
 
 def is_modal(comp: MismatchComponent) -> bool:
