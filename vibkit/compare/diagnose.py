@@ -10,7 +10,7 @@ when no component with a candidate remains, after `max_terms` terms, or when the
 spent. Last, the levels of every term (line amplitudes, mode participation per channel) are refitted
 (vibkit.compare.calibrate).
 
-The stages import one way: _kernels, terms -> overlay -> mismatch -> naming -> structure ->
+The stages import one way: _kernels, terms -> overlay -> mismatch -> naming -> structure, modal ->
 acceptance -> calibrate -> fit -> transfer -> diagnose.
 """
 
