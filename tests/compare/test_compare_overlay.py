@@ -139,3 +139,26 @@ def test_combination_gives_the_psd_of_the_sum(base_config) -> None:
     np.testing.assert_allclose(via.model_o, direct.model_o, rtol=1e-4, equal_nan=True)
     assert via.misfit == pytest.approx(direct.misfit, rel=1e-3, abs=1e-3)
     assert via.gain == pytest.approx(direct.gain, rel=1e-4)
+
+
+@pytest.mark.slow
+def test_three_hour_run_up_against_a_model_at_half_the_level(base_config) -> None:
+    """compare on a 3 h run-up (100 -> 320 km/h, issue 15 item 5): a model that is the measurement at exactly half
+    the amplitude must give gain 2 on every channel (6.02 dB in power, every cell alike), no misfit and nothing
+    located, whatever the record's length does to the speed bins, the frames and the order maps.
+
+    At 1024 Hz with the 405 Hz mode only (the mesh aliases, which a scaled copy does not mind): the 3 h record in 2 x 11 M samples, a
+    minute and about 2.5 GB on one core."""
+    from vibkit.compare.structure import locate_structure
+    from vibkit.recording import Recording
+
+    cfg = base_config.replace(channels=ChannelMap(speed="SPEED", response=("GB_Z", "GB_Y")), modes=base_config.modes[:1])
+    rec = toy_recording(cfg, duration_s=3 * 3600.0, fs=1024.0, v0=100.0, v1=320.0)
+    half = Recording(tuple(c.with_values(0.5 * c.values.astype(np.float64)) for c in rec.channels if c.name != "SPEED"),
+                     {})
+    c = compare(rec, cfg, simulation=half, speed=speed_of_rec(rec, cfg))
+    assert [ch.gain for ch in c.channels] == pytest.approx([2.0, 2.0], rel=1e-9)
+    assert c.misfit == pytest.approx(0.0, abs=1e-9)
+    sp = c.channels[0].speed_kmh
+    assert sp.min() < 110.0 and sp.max() > 310.0 and sp.size == 22  # the whole run binned (10 km/h, 24 at most)
+    assert len(locate(c)) == 0 and len(locate_structure([c], cfg)[0]) == 0
