@@ -57,7 +57,10 @@ def run_one(args: tuple[Path, int, int]) -> dict:
         ok = first is None
     else:
         ok = got == truth["physics"] and _key_ok(got, dict(first.parameters), truth.get("key", {}), truth.get("tolerance", {}))
-    return {"case": case.name, "k": k, "first": got, "ok": ok, "expected": truth["physics"]}
+    short = {k_: v for k_, v in dict(first.parameters).items() if k_ in ("freq_hz", "replaces", "orders", "harmonic",
+                                                                       "harmonics", "shaft", "mode")} if first else {}
+    return {"case": case.name, "k": k, "first": got, "ok": ok, "expected": truth["physics"],
+            "detail": got + (" " + json.dumps(short, default=str) if short else "")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         mine = [r for r in rows if r["case"] == c.name]
         n_ok = sum(r["ok"] for r in mine)
         need = len(mine) if mine and mine[0].get("expected") == "none" else int(np.ceil(7 / 8 * len(mine)))
-        others = ", ".join(sorted({r["first"] for r in mine if not r["ok"]}))
+        others = "; ".join(r.get("detail", r["first"]) for r in mine if not r["ok"])
         lines.append(f"| {c.name} | {mine[0].get('expected', '?') if mine else '?'} | {n_ok}/{len(mine)} | "
                      f"{'holds' if n_ok >= need else '**fails**'} | {others} |")
     out = "\n".join(lines)
