@@ -226,3 +226,21 @@ def test_frame_and_json_and_report_section() -> None:
     with pytest.raises(ParameterError, match=r"n_eq=0.0 must be > 0"):
         fatigue_damage(x, n_eq=0.0)
     assert math.isfinite(r.life_hours)
+
+
+def test_report_table_places_the_cycles_in_seconds() -> None:
+    """The report's table of the most damaging cycles gives their start and end in s from the record's start."""
+    import numpy as np
+
+    from vibkit.diagnostics.fatigue import fatigue_damage
+    from vibkit.recording import Channel
+
+    fs, t0 = 200.0, 5.0
+    x = Channel("S", 60.0 * np.sin(2 * np.pi * np.arange(4000) / 400.0), fs, "MPa", "stress", start_time=t0)
+    r = fatigue_damage(x)
+    table = r.to_report_section()["table"]
+    assert "i_start" not in table and "t_start_s" in table
+    full = r.to_frame().loc[table.index]
+    np.testing.assert_allclose(table["t_start_s"], t0 + full["i_start"] / fs)
+    np.testing.assert_allclose(table["t_end_s"], t0 + full["i_end"] / fs)
+    assert table["t_end_s"].max() <= t0 + 4000 / fs

@@ -273,8 +273,17 @@ class FatigueResult:
                 "summary": (f"{self.cycles.total_cycles:.1f} rainflow cycles (ASTM E1049 5.4.4); Miner damage "
                             f"{self.damage:.3g} on {self.sn_curve.name} ({self.damage_per_hour:.3g} per hour{km}); "
                             f"damage-equivalent range {self.equivalent_range_mpa:.2f} MPa at {self.n_eq:.0e} cycles."),
-                "table": self.to_frame().nlargest(20, "damage"),
+                "table": self._report_table(),
                 "figure": "plot_rainflow_matrix"}
+
+    def _report_table(self) -> pd.DataFrame:
+        """The 20 most damaging cycles, each placed in time (s from the record's start) rather than by sample index."""
+        df = self.to_frame().nlargest(20, "damage")
+        fs, t0 = self.params.get("fs"), float(self.params.get("start_time_s", 0.0) or 0.0)  # type: ignore[arg-type]
+        if fs:
+            df.insert(3, "t_start_s", t0 + df.pop("i_start") / float(fs))  # type: ignore[arg-type]
+            df.insert(4, "t_end_s", t0 + df.pop("i_end") / float(fs))  # type: ignore[arg-type]
+        return df
 
 
 
@@ -346,6 +355,7 @@ def fatigue_damage(x: Channel, *, sn: SNCurve | None = None, youngs_modulus_pa: 
         per_km = damage / dist if dist > 0 else None
     params = {"sn_curve": sn.name, "youngs_modulus_pa": youngs_modulus_pa if units.quantity(x.unit) == "strain" else None,
               "source_unit": x.unit, "goodman_ultimate_mpa": goodman_ultimate_mpa, "n_eq": n_eq,
-              "half_cycle_weight": 0.5, "equivalent_range_slope": sn.m1, "rainflow": "ASTM E1049-85 5.4.4"}
+              "half_cycle_weight": 0.5, "equivalent_range_slope": sn.m1, "rainflow": "ASTM E1049-85 5.4.4",
+              "fs": x.fs, "start_time_s": x.start_time}
     return FatigueResult(x.name, cyc, dr, sn, damage, s_eq, n_eq, duration, per_hour, dist, per_km,
                          MappingProxyType(params))
