@@ -76,7 +76,10 @@ def identify(comparisons: Sequence[Comparison], config: ModelConfig) -> ModalEvi
         chans = [cmp.recording[c.channel] for c in cmp.channels if c.channel in cmp.recording]
         try:
             res = operational_modes(chans, cmp.speed, orders=candidate_orders(config))
-        except (ParameterError, ValueError, FloatingPointError, __import__("numpy").linalg.LinAlgError) as exc:
+        except Exception as exc:  # optional evidence: an identification that cannot run must not stop the diagnosis
+            if not isinstance(exc, ParameterError):  # (a ParameterError is a run it does not apply to, e.g. one channel)
+                log.warning("%s: operational modal analysis failed (%s: %s); no modal evidence from it", cmp.source,
+                            type(exc).__name__, exc)
             runs.append(None)
             bands.append(None)
             notes.append(f"{cmp.source}: no operational modal analysis ({exc})")
