@@ -452,5 +452,10 @@ def test_fuzz_every_loader_on_every_real_file(tmp_path_factory: pytest.TempPathF
         trials = fuzz_file(s, 10_000, rng, work / s.path.stem, time_limit_s=5.0, budget_s=budget)
         crashes += [t for t in trials if t.result == "crash"]
         counts[s.fmt] += len(trials)
+    for s in seeds:  # a slow loader on a loaded machine (asammdf on CI: 8 in its share) still gets its 10 mutations
+        if counts[s.fmt] < 10:
+            trials = fuzz_file(s, 10 - counts[s.fmt], rng, work / f"{s.path.stem}-more", time_limit_s=5.0)
+            crashes += [t for t in trials if t.result == "crash"]
+            counts[s.fmt] += len(trials)
     assert not crashes, [(t.fmt, t.seed, t.kind, t.exception, t.message) for t in crashes[:5]]
     assert min(counts.values()) >= 10, counts
