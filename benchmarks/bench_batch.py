@@ -19,32 +19,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from vibkit import batch
-from vibkit.io.store import McapRecordingWriter
-from vibkit.testing import LinearRunup
+from vibkit.testing import write_runup_mcap
 
 
 def synthesise(path: Path, minutes: float, seed: int) -> None:
     """A run-up written block by block (one second at a time): never the whole record in memory."""
-    fs = 10_000.0
-    run = LinearRunup(100.0, 250.0, minutes * 60.0)
-    rng = np.random.default_rng(seed)
-    names = ("GB_Z", "GB_Y", "AB_Z")
-    with McapRecordingWriter(path, metadata={"test": path.stem}) as w:
-        w.add_channel("TACHO", fs=fs, unit="V", role="tacho", dtype="uint8", scale=5.0,
-                      metadata={"pulses_per_rev": 90})
-        for n in names:
-            w.add_channel(n, fs=fs, unit="m/s^2", role="acceleration", direction=n[-1].lower())
-        for s in range(round(minutes * 60)):
-            t = s + np.arange(round(fs)) / fs
-            th = run.revs_at(t)
-            w.write_block("TACHO", (np.mod(th * 90, 1.0) < 0.5).astype(np.uint8))
-            for k, n in enumerate(names):
-                x = (np.sin(2 * np.pi * 20 * th) + 0.5 * np.sin(2 * np.pi * 85 * th + k)
-                     + rng.normal(0, 0.2, t.size))
-                w.write_block(n, x.astype(np.float32))
+    write_runup_mcap(path, minutes=minutes, seed=seed, metadata={"test": path.stem})
 
 
 def main() -> None:

@@ -23,27 +23,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from vibkit.io.store import McapRecordingWriter
-from vibkit.testing import LinearRunup
+from vibkit.testing import write_runup_mcap
 
 
 def synthesise(path: Path, minutes: float, n_ch: int, fs: float) -> None:
-    run = LinearRunup(100.0, 300.0, minutes * 60.0)
-    rng = np.random.default_rng(0)
     names = ["GB_Z"] + [f"CH{k:02d}_{'XY'[k % 2]}" for k in range(1, n_ch)]
-    with McapRecordingWriter(path, metadata={"test": "memory benchmark"}) as w:
-        w.add_channel("TACHO", fs=fs, unit="V", role="tacho", dtype="uint8", scale=5.0, metadata={"pulses_per_rev": 90})
-        for n in names:
-            w.add_channel(n, fs=fs, unit="m/s^2", role="acceleration", direction=n[-1].lower())
-        for s in range(round(minutes * 60)):
-            t = s + np.arange(round(fs)) / fs
-            th = run.revs_at(t)
-            w.write_block("TACHO", (np.mod(th * 90, 1.0) < 0.5).astype(np.uint8))
-            base = np.sin(2 * np.pi * 20 * th) + 0.5 * np.sin(2 * np.pi * 85 * th)
-            for n in names:
-                w.write_block(n, (base + rng.normal(0, 0.3, t.size)).astype(np.float32))
+    write_runup_mcap(path, minutes=minutes, fs=fs, channels=names, v1_kmh=300.0, noise_rms=0.3, phase_step=0.0,
+                     metadata={"test": "memory benchmark"})
 
 
 _TASK = """

@@ -227,3 +227,23 @@ def test_extract_needs_its_orders(two_axis: Path, tmp_path: Path, capsys) -> Non
     assert main(["batch", str(two_axis), "-o", out, "--extract-orders", "20"]) == 2
     assert "--extract-orders is an option of the extract analysis: add extract to --analyses" in capsys.readouterr().err
     assert not Path(out).exists()
+
+
+def test_the_benchmarks_runup_writer_gives_its_speed_and_channels(tmp_path) -> None:
+    """vibkit.testing.write_runup_mcap (the batch benchmarks' campaigns): the tacho gives the run-up's speed."""
+    import numpy as np
+
+    from vibkit.config import ModelConfig
+    from vibkit.dsp.speed import speed_reference
+    from vibkit.io import load
+    from vibkit.testing import LinearRunup, write_runup_mcap
+
+    path = tmp_path / "run.mcap"
+    write_runup_mcap(path, minutes=0.25, fs=5000.0, channels=("GB_Z", "CH01_Y"), v1_kmh=200.0, seed=3)
+    rec = load(path)
+    assert list(rec.names) == ["TACHO", "GB_Z", "CH01_Y"] and rec["GB_Z"].n_samples == 15 * 5000
+    assert rec["CH01_Y"].unit == "m/s^2" and rec["TACHO"].role == "tacho"
+    sp = speed_reference(rec, ModelConfig())
+    truth = LinearRunup(100.0, 200.0, 15.0)
+    t = np.linspace(2.0, 13.0, 50)
+    np.testing.assert_allclose(sp.wheel_hz_at(t), truth.wheel_hz_at(t), rtol=2e-3)

@@ -13,7 +13,7 @@ from .dsp.speed import SpeedReference
 from .recording import Channel
 
 __all__ = ["LinearRunup", "am_fm_mesh", "order_locked", "perturb_analysis", "runup_profile", "sine_channel",
-           "speed_channel", "tacho_channel"]
+           "speed_channel", "tacho_channel", "write_runup_mcap"]
 
 
 def sine_channel(amplitude: float, freq_hz: float, *, fs: float = 10_000.0, duration_s: float = 10.0,
@@ -202,6 +202,35 @@ class LinearRunup:
             th = self.revs_at(t)
             return sum(a * np.sin(2 * np.pi * np.mod(k * th, 1.0)) for k, a in orders.items())
         return Channel(name, self._fill(fs, np.float32, block, x), fs, unit, role)  # type: ignore[arg-type]
+
+
+def write_runup_mcap(path, *, minutes: float, fs: float = 10_000.0, channels=("GB_Z", "GB_Y", "AB_Z"),
+                     v0_kmh: float = 100.0, v1_kmh: float = 250.0, seed: int = 0, noise_rms: float = 0.2,
+                     phase_step: float = 1.0, metadata=None) -> None:
+    """A linear run-up written to MCAP one second at a time (never the whole record in memory).
+
+    A 90 pulse/rev axle tacho (uint8, 5 V) and, per acceleration channel k, wheel order 20 (amplitude 1)
+    plus the mesh order 85 (amplitude 0.5, phase ``k * phase_step``) plus Gaussian noise of `noise_rms`;
+    the channel's direction is its name's last letter. For the batch benchmarks' campaigns.
+    """
+    from .io.store import McapRecordingWriter
+
+    run = LinearRunup(v0_kmh, v1_kmh, minutes * 60.0)
+    rng = np.random.default_rng(seed)
+    names = tuple(channels)
+    with McapRecordingWriter(path, metadata=dict(metadata or {})) as w:
+        w.add_channel("TACHO", fs=fs, unit="V", role="tacho", dtype="uint8", scale=5.0,
+                      metadata={"pulses_per_rev": 90})
+        for n in names:
+            w.add_channel(n, fs=fs, unit="m/s^2", role="acceleration", direction=n[-1].lower())
+        for s in range(round(minutes * 60)):
+            t = s + np.arange(round(fs)) / fs
+            th = run.revs_at(t)
+            w.write_block("TACHO", (np.mod(th * 90, 1.0) < 0.5).astype(np.uint8))
+            for k, n in enumerate(names):
+                x = (np.sin(2 * np.pi * 20 * th) + 0.5 * np.sin(2 * np.pi * 85 * th + k * phase_step)
+                     + rng.normal(0, noise_rms, t.size))
+                w.write_block(n, x.astype(np.float32))
 
 
 def perturb_analysis(config, recordings, rng: np.random.Generator):
