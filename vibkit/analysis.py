@@ -648,5 +648,6 @@ def headline(analysis: str, result: Any) -> dict[str, Any]:
                 "modes_removed_orders": " ".join(f"{o:.4g}" for o in result.removed_orders)}
     if analysis == "diagnose":
         return {"diagnose_misfit_before": result.misfit_before, "diagnose_misfit_after": result.misfit_after,
-                "diagnose_findings": " ".join(f.physics for f in result.findings)}
+                "diagnose_findings": " ".join(f.physics for f in result.findings),
+                "diagnose_corrections": " ".join(str(f.parameters.get("replaces")) for f in result.corrections)}
     return {}

@@ -202,3 +202,17 @@ def test_known_mode_at_is_the_half_power_band_within_six_percent(base_config) ->
     assert known_mode_at(cfg, 425.0, [cmp]) is None
     assert known_mode_at(cfg, 790.0, [cmp]).name == "wheel-rail"
     assert known_mode_at(cfg, 800.0, [cmp]) is None  # inside 2 zeta f = 120 Hz, but beyond the 6 % of a near mode
+
+
+def test_a_listed_mode_the_measurement_places_elsewhere_is_a_correction_not_a_finding(base_config) -> None:
+    # the test article has mode x at 733 Hz; the analyst lists it 4.5 % high: a parameter of a term the config
+    # has (like a participation), so the diagnosis moves it and says so, and names no left-out physics
+    truth = base_config.replace(modes=(*base_config.modes, ModeSpec("x", 733.0, 0.015)))
+    start = base_config.replace(modes=(*base_config.modes, ModeSpec("x", 733.0 * 1.045, 0.015)))
+    res = _diag(toy_recording(truth, fs=10_000.0), start)
+    assert res.findings == (), [(f.physics, dict(f.parameters)) for f in res.findings]
+    assert [f.parameters["replaces"] for f in res.corrections] == ["x"]
+    assert res.corrections[0].parameters["freq_hz"] == pytest.approx(733.0, rel=0.01)
+    assert next(m for m in res.config_after.modes if m.name == "x").freq_hz == pytest.approx(733.0, rel=0.01)
+    js = res.to_json()
+    assert js["findings"] == [] and js["corrections"][0]["parameters"]["replaces"] == "x"

@@ -102,6 +102,11 @@ def run(args: argparse.Namespace) -> int:
         for i, f in enumerate(res.findings, 1):
             print(f"{i}. {f.physics} {dict(f.parameters)} (misfit after {f.misfit_after:.2f})")
             print(f"   {f.evidence}")
+        for f in res.corrections:  # a listed mode retuned: a parameter of the config, not left-out physics
+            print(f"corrected: mode {f.parameters['replaces']!r} to {f.parameters.get('freq_hz')} Hz"
+                  + (f", damping {f.parameters['damping_ratio']:.3f}" if f.parameters.get("damping_ratio") is not None else "")
+                  + f" (misfit after {f.misfit_after:.2f})")
+            print(f"   {f.evidence}")
         cal = res.calibration
         if cal is not None and cal.changes:
             print(f"levels refitted ({len(cal.changes)}): misfit {res.misfit_findings:.2f} -> {cal.misfit:.2f} dB^2; "

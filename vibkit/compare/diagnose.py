@@ -94,6 +94,9 @@ class DiagnosisResult:
     params: Mapping[str, object] = field(default_factory=dict)
     calibration: Calibration | None = None  # the levels of every term refitted after the last finding
     features: tuple[Feature, ...] = ()  # the measured lines and resonances of the first comparison, and what explains each
+    # listed modes the measurement places elsewhere, retuned by the same rule as a finding: a parameter of a term
+    # the config has (like a participation), not left-out physics, so never a finding (docs/diagnose.md 7)
+    corrections: tuple[Finding, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
@@ -107,6 +110,7 @@ class DiagnosisResult:
         """The DESIGN.md ``diagnose`` object (plus ``unexplained`` and ``n_simulations``)."""
         return {"misfit_before": self.misfit_before, "misfit_after": self.misfit_after,
                 "findings": [f.to_json() for f in self.findings], "model_config": self.model_config,
+                "corrections": [f.to_json() for f in self.corrections],
                 "unexplained": [m.describe() for m in self.unexplained], "n_simulations": self.n_simulations,
                 "calibration": self.calibration.to_json() if self.calibration is not None else None,
                 "recordings": [c.source for c in self.before],
@@ -116,8 +120,9 @@ class DiagnosisResult:
 
     @property
     def misfit_findings(self) -> float:
-        """Misfit with the findings added, before the levels were refitted (that of the last finding)."""
-        return self.findings[-1].misfit_after if self.findings else self.misfit_before
+        """Misfit with the findings (and mode retunes) added, before the levels were refitted: that of the last step."""
+        steps = self.params.get("steps") or self.findings  # `steps`: the findings and corrections in the order accepted
+        return steps[-1].misfit_after if steps else self.misfit_before
 
     def to_frame(self) -> pd.DataFrame:
         import pandas as pd
@@ -212,7 +217,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         say("identifying the measured modes (operational modal analysis)")
         modes = identify(before, config)
     cfg, cur, mis = config, before, mis0
-    findings: list[Finding] = []
+    steps: list[Finding] = []  # every accepted term in order: the findings and the retunes of listed modes
     handled: list[MismatchComponent] = []
     for _ in range(max_terms):
         # structure before level: the components are the measured lines and resonances the model lacks
@@ -267,7 +272,7 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         loc_b, loc_a = local_misfit(comp, cur), local_misfit(comp, best.comparisons)
         ev += (f"; misfit {mis:.1f} -> {best.misfit:.1f} dB^2 with the term ({loc_b:.1f} -> {loc_a:.1f} dB^2 at the "
                "component itself)")
-        findings.append(Finding(best.candidate.physics, best.parameters, ev, best.misfit, comp, ruled, loc_b, loc_a))
+        steps.append(Finding(best.candidate.physics, best.parameters, ev, best.misfit, comp, ruled, loc_b, loc_a))
         handled.append(comp)
         cfg, cur, mis = best.config, best.comparisons, best.misfit
         say(f"added {best.candidate.physics}: misfit {best.misfit:.2f}")
@@ -283,12 +288,23 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
             say(f"refitted {len(cal.changes)} levels: misfit {mis:.2f}")
     left = locate(cur, alpha=alpha) if cur is not before else first_components
     unexplained = tuple(m for m in left if m.sign == "excess")
-    return DiagnosisResult(tuple(findings), mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
-                           features=tuple(first_structure[1]),
-                           params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha,
+    findings = tuple(f for f in steps if not is_retune(f))
+    return DiagnosisResult(findings, mis0, mis, config, cfg, before, cur, first_components, unexplained, n_sims,
+                           features=tuple(first_structure[1]), corrections=tuple(f for f in steps if is_retune(f)),
+                           params=dict(max_terms=max_terms, max_simulations=max_simulations, alpha=alpha, steps=tuple(steps),
                                        calibrate_levels=calibrate_levels, modal=modes,
                                        reference=tuple(sorted({t.reference for t in config.transfer if t.reference})),
                                        **compare_options), calibration=cal)
+
+
+def is_retune(step: Finding) -> bool:
+    """A listed mode moved to where the measurement places it (``structural_mode`` with ``replaces``).
+
+    The config has that mode: its frequency and damping are parameters of a modelled term, as its participation
+    is, and the physics vocabulary names what was *left out*. The retune is judged by the same rule as a finding
+    and kept in the improved model, and reported as a correction, never as a finding.
+    """
+    return step.physics == "structural_mode" and bool(step.parameters.get("replaces"))
 
 
 def candidate_queue(config: ModelConfig, comparisons: Sequence[Comparison], components: Sequence[MismatchComponent],

@@ -255,6 +255,13 @@ def _diagnosis_sections(diagnosis: Any) -> list[Section]:
                         _fig(plot_transfer, res.config_before, size=(9.0, 4.0))))
     unexplained = [{"component": m.describe()} for m in res.unexplained]
     cal = getattr(res, "calibration", None)
+    corrections = [{"mode": f.parameters.get("replaces"), "frequency (Hz)": f.parameters.get("freq_hz"),
+                    "damping ratio": f.parameters.get("damping_ratio"), "misfit after": f.misfit_after,
+                    "evidence": f.evidence} for f in getattr(res, "corrections", ())]
+    if corrections:
+        paras.append(f"{len(corrections)} mode(s) of the config were moved to where the measurement places them "
+                     "(accepted by the same rule as a finding): a correction of a listed term's parameters, not "
+                     "physics the config left out.")
     levels = []
     if cal is not None and cal.changes:
         paras.append(f"After the findings, the levels of the model's terms (line amplitudes, mode participation per "
@@ -267,6 +274,7 @@ def _diagnosis_sections(diagnosis: Any) -> list[Section]:
                     tables=(("Findings (ordered by evidence)", rows),
                             *((("Detection limits: nothing found above these limits (virtual test, "
                                 "docs/diagnose.md section 8d)", limits),) if limits else ()),
+                            ("Listed modes retuned (corrections, not findings)", corrections),
                             ("Structure: the measurement's lines and resonances and what explains them", structure),
                             ("Levels refitted", levels),
                             ("Level differences left (reported, not named: a level is no evidence of missing "
@@ -343,6 +351,8 @@ def analyses_summary(diagnosis: Any) -> list[str]:
     for i, f in enumerate(diagnosis.findings):
         params = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in f.parameters.items())
         lines.append(f"finding {i + 1}: {f.physics} ({params})")
+    for f in getattr(diagnosis, "corrections", ()):
+        lines.append(f"corrected: mode {f.parameters.get('replaces')} to {f.parameters.get('freq_hz')} Hz")
     if not diagnosis.findings:
         lines.append("no finding: the model explains the recording")
         lines.extend(limit_lines())
