@@ -191,6 +191,35 @@ def test_prefilter_and_decimation_kernels_equal_scipy() -> None:
     np.testing.assert_allclose(fir_decimate(x, h, 3, 20, 1000), y[20:1020], atol=1e-12)
 
 
+def test_angle_resample_equals_full_filter_then_decimate(runup: SpeedReference) -> None:
+    """The chunked path (fused inversion + B-spline at m spr, then only the kept outputs of the order
+    filter) against the straightforward one: every time by the exact inverse of the whole reference,
+    every value by the B-spline of scipy's prefilter, the whole oversampled signal through the FIR
+    (np.convolve), then every m-th sample. Only rounding differs (times ~1e-15 s at 30 s times a slope
+    of ~3e3 /s, sums of 300 products): 1e-10 of the amplitude; the ends (mirrored) are left out."""
+    from scipy.signal import firwin, kaiserord
+
+    from vibkit.dsp._kernels import bspline_eval_at, invert_revs
+
+    spr, fs = 64, 5000.0
+    ch, _ = order_locked(runup, {7.3: 1.0, 26.0: 0.5, 45.0: 0.3}, fs=fs, noise_rms=0.1)
+    a = angle_resample(ch, runup, samples_per_rev=spr)
+    m = a.params["segments"][0]["oversampling"]
+    assert m > 1 and len(a.params["segments"]) == 1
+    # the order filter as the module docstring states it: Kaiser, pass 0.8 / stop 1.0 of spr/2, 70 dB
+    numtaps, beta = kaiserord(70.0, 0.2 / m)
+    numtaps = 2 * m * int(np.ceil((numtaps - 1) / (2 * m))) + 1
+    h = firwin(numtaps, 0.9 / m, window=("kaiser", beta))
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (runup.wheel_hz[1:] + runup.wheel_hz[:-1]) * np.diff(runup.t))])
+    k0 = round(a.revs[0] * spr)
+    revs_hi = (m * k0 + np.arange(m * (a.revs.size - 1) + 1)) / (m * spr) - runup.wheel_revs_at(runup.t[0])
+    t_hi, _ = invert_revs(runup.t, runup.wheel_hz, cum, revs_hi)
+    v_hi = bspline_eval_at(spline_filter1d(ch.values, order=3, mode="mirror"), (t_hi - ch.start_time) * fs)
+    want = np.convolve(v_hi, h, mode="same")[::m]
+    inner = slice(numtaps, a.values.size - numtaps)
+    np.testing.assert_allclose(a.values[inner], want[inner], rtol=0, atol=1e-10 * np.abs(want).max())
+
+
 def test_nan_samples_stay_local_and_are_reported(runup: SpeedReference) -> None:
     ch, _ = order_locked(runup, {10.0: 1.0}, fs=5000.0)
     x = ch.values.copy()

@@ -130,7 +130,11 @@ def _bspline_at(coef: NDArray[np.float64], x: float) -> float:
     w2 = (1.0 + 3.0 * s + 3.0 * s2 - 3.0 * s3) / 6.0
     w3 = s3 / 6.0
     if i >= 1 and i + 2 < n:  # fast path, no boundary
-        return w0 * coef[i - 1] + w1 * coef[i] + w2 * coef[i + 1] + w3 * coef[i + 2]
+        # unsigned indices: a signed one carries numba's negative-index wrap-around test on each load
+        # (this path took 2.6x the time); the same values
+        j = np.uint64(i - 1)
+        return (w0 * coef[j] + w1 * coef[j + np.uint64(1)] + w2 * coef[j + np.uint64(2)]
+                + w3 * coef[j + np.uint64(3)])
     acc = 0.0
     period = 2 * (n - 1) if n > 1 else 1
     for j, w in ((i - 1, w0), (i, w1), (i + 1, w2), (i + 2, w3)):
@@ -199,22 +203,26 @@ def resample_revs(coef: NDArray[np.float64], t_first: float, fs: float, ref_t: N
     closed-form inverse of the piecewise-linear frequency's integral (as :func:`invert_revs`), the
     value from the cubic B-spline `coef` of samples starting at `t_first` (rate `fs`). Also returns
     the rotation frequency at each angle.
+
+    Two passes, the same arithmetic as one: the sample positions of each reference interval's run of
+    angles (~100) in a branch-free loop that vectorises (sqrt and division are exact in SIMD too), then
+    the B-spline at each position; fused in one loop with the interval search, neither vectorised
+    (an hour at 2 spr: 0.9 s, 0.5 s in two passes, identical values).
     """
     m = ref_t.shape[0]
-    vals = np.empty(n, dtype=np.float64)
+    vals = np.empty(n, dtype=np.float64)  # sample positions first, then the values there
     hz = np.empty(n, dtype=np.float64)
     # the reference interval's start, frequency and slope are loaded (and the slope divided) once per
-    # interval, not once per angle sample (~100 angle samples an interval): half the time, same result
+    # interval, not once per angle sample
     i = 0
     f0 = ref_f[0]
     s = (ref_f[1] - f0) / (ref_t[1] - ref_t[0])
     c0 = ref_cum[0]
     t0 = ref_t[0]
     c_next = ref_cum[1] if m > 2 else np.inf
-    for q in range(n):
-        r = (j0 + q) * step - r0
-        if r < 0.0:
-            r = 0.0
+    q = 0
+    while q < n:
+        r = max((j0 + q) * step - r0, 0.0)
         if c_next <= r:
             while i < m - 2 and ref_cum[i + 1] <= r:
                 i += 1
@@ -223,14 +231,31 @@ def resample_revs(coef: NDArray[np.float64], t_first: float, fs: float, ref_t: N
             c0 = ref_cum[i]
             t0 = ref_t[i]
             c_next = ref_cum[i + 1] if i < m - 2 else np.inf
-        dr = r - c0
-        disc = f0 * f0 + 2.0 * s * dr
-        if disc < 0.0:
-            disc = 0.0
-        den = f0 + np.sqrt(disc)
-        dt = 2.0 * dr / den if den > 0.0 else 0.0
-        hz[q] = f0 + s * dt
-        vals[q] = _bspline_at(coef, (t0 + dt - t_first) * fs)
+        # angles q..qe-1 lie in this interval (r < c_next; r increases with q): estimated, then exact
+        qe = n
+        if c_next != np.inf:
+            qe = min(n, max(q + 1, int((c_next + r0) / step) - j0))
+            while qe < n and max((j0 + qe) * step - r0, 0.0) < c_next:
+                qe += 1
+            while qe > q + 1 and max((j0 + qe - 1) * step - r0, 0.0) >= c_next:
+                qe -= 1
+        # slices: indexing by q + p (signed) would carry numba's wrap-around test and not vectorise
+        hv = hz[q:qe]
+        uv = vals[q:qe]
+        jq = j0 + q
+        for p in range(qe - q):
+            rp = (jq + p) * step - r0
+            rp = rp if rp > 0.0 else 0.0
+            dr = rp - c0
+            disc = f0 * f0 + 2.0 * s * dr
+            disc = disc if disc > 0.0 else 0.0
+            den = f0 + np.sqrt(disc)
+            dt = 2.0 * dr / den if den > 0.0 else 0.0
+            hv[p] = f0 + s * dt
+            uv[p] = (t0 + dt - t_first) * fs
+        q = qe
+    for q in range(n):
+        vals[q] = _bspline_at(coef, vals[q])
     return vals, hz
 
 
@@ -256,40 +281,39 @@ def bspline_coefficients(x: NDArray) -> NDArray[np.float64]:
         s += zk * x[k]
         zk *= z
     c[0] = s
+    # the previous coefficient carried in a register and the gain 6 applied on the way back: the same
+    # operations as three passes over c (an hour at 10 kHz: 0.32 -> 0.24 s), the same values
+    prev = s
     for k in range(1, n):
-        c[k] = x[k] + z * c[k - 1]
-    c[n - 1] = (z / (z * z - 1.0)) * (z * c[n - 2] + c[n - 1])
-    for k in range(n - 2, -1, -1):
-        c[k] = z * (c[k + 1] - c[k])
-    for k in range(n):
-        c[k] *= 6.0
+        prev = x[k] + z * prev
+        c[k] = prev
+    prev = (z / (z * z - 1.0)) * (z * c[n - 2] + c[n - 1])
+    c[n - 1] = 6.0 * prev
+    for k in range(n - 1):
+        kk = n - 2 - k
+        prev = z * (prev - c[kk])
+        c[kk] = 6.0 * prev
     return c
 
 
 @numba.njit(nogil=True, cache=True, fastmath=True)
 def fir_decimate(v: NDArray[np.float64], h: NDArray[np.float64], m: int, q0: int, n: int) -> NDArray[np.float64]:
-    """``y[k] = sum_i h[i] v[(q0 + k) m - i]`` for k = 0..n-1 (indices inside `v` required)."""
+    """``y[k] = sum_i h[i] v[(q0 + k) m - i]`` for k = 0..n-1 (indices inside `v` required).
+
+    Only the kept outputs are computed, each one contiguous dot product over a slice of `v`. Indexing
+    through the slice matters: ``v[base + i]`` with a signed `base` carries numba's negative-index
+    wrap-around test on every load, which kept the loop from vectorising (an hour's order filter at 2 spr:
+    0.95 s; 0.2 s through the slice; sums in another order, the same to 1e-15). The taps are not paired
+    by symmetry: the pairs' reversed loads cost more than the products they save."""
     y = np.empty(n, dtype=np.float64)
     nt = h.shape[0]
     hr = h[::-1].copy()
-    half = nt // 2
-    sym = nt % 2 == 1
-    for i in range(half):
-        if hr[i] != hr[nt - 1 - i]:
-            sym = False
-    if sym:  # a linear-phase filter (the order filter): pairs of samples share a tap, half the products
-        for k in range(n):
-            base = (q0 + k) * m - (nt - 1)
-            acc = hr[half] * v[base + half]
-            for i in range(half):
-                acc += hr[i] * (v[base + i] + v[base + nt - 1 - i])
-            y[k] = acc
-        return y
     for k in range(n):
         base = (q0 + k) * m - (nt - 1)
+        w = v[base:base + nt]
         acc = 0.0
         for i in range(nt):
-            acc += hr[i] * v[base + i]
+            acc += hr[i] * w[i]
         y[k] = acc
     return y
 
