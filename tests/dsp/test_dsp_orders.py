@@ -191,6 +191,26 @@ def test_prefilter_and_decimation_kernels_equal_scipy() -> None:
     np.testing.assert_allclose(fir_decimate(x, h, 3, 20, 1000), y[20:1020], atol=1e-12)
 
 
+@pytest.mark.parametrize("window", ["hann", "flattop", "blackmanharris", "boxcar"])
+@pytest.mark.parametrize("L", [9, 10, 64, 1001])
+def test_window_applied_to_the_bins_equals_windowing_the_samples(window: str, L: int) -> None:
+    """A periodic cosine window shifts the spectrum by +-k bins: applied to the kept bins of the
+    unwindowed transform (bins below 0 and above L/2 by symmetry) it gives the windowed transform's
+    power, to rounding (1e-12 of the largest), down to blocks of 2 K + 1 samples."""
+    from scipy.signal import get_window
+
+    from vibkit.dsp._kernels import cosine_windowed_power
+    from vibkit.dsp.stft import _COSINE_TERMS
+
+    x = np.random.default_rng(L).normal(size=(3, L))
+    a = np.asarray((1.0,) if window == "boxcar" else _COSINE_TERMS[window])
+    want = np.abs(np.fft.rfft(x * get_window(window, L, fftbins=True), axis=1)) ** 2
+    scale2 = np.linspace(1.0, 2.0, L // 2 + 1)
+    got = np.empty_like(want)
+    cosine_windowed_power(np.fft.rfft(x, axis=1), a, L, scale2, got)
+    np.testing.assert_allclose(got, want * scale2, rtol=0, atol=1e-12 * want.max())
+
+
 def test_angle_resample_equals_full_filter_then_decimate(runup: SpeedReference) -> None:
     """The chunked path (fused inversion + B-spline at m spr, then only the kept outputs of the order
     filter) against the straightforward one: every time by the exact inverse of the whole reference,

@@ -14,6 +14,7 @@ __all__ = [
     "bspline_coefficients",
     "bspline_eval_at",
     "cosine_window",
+    "cosine_windowed_power",
     "fir_decimate",
     "invert_revs",
     "resample_revs",
@@ -341,6 +342,39 @@ def cosine_window(a: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     for j in range(h + 1, n):
         w[j] = w[n - j]
     return w
+
+
+@numba.njit(nogil=True, cache=True)
+def cosine_windowed_power(X: NDArray[np.complex128], a: NDArray[np.float64], L: int, scale2: NDArray[np.float64],
+                          out: NDArray[np.float64]) -> None:
+    """``out[r, n] = scale2[n] |Y[r, n]|**2`` for the bins n < ``out.shape[1]`` of the DFT of ``x * w``, from
+    the rfft rows `X` of the length-`L` blocks ``x``, `w` the periodic general-cosine window
+    ``sum_k a[k] cos(k (-pi + 2 pi j / L))``.
+
+    ``cos(k x_j) = (-1)^k cos(2 pi k j / L)``, so the window shifts the spectrum by +-k bins:
+    ``Y[n] = a_0 X[n] + sum_k (-1)^k a_k / 2 (X[n - k] + X[n + k])``, bins below 0 and above L/2 by
+    conjugate symmetry (L > 2 K required)."""
+    rows, nk = out.shape
+    K = a.shape[0] - 1
+    c = np.empty(K + 1)
+    c[0] = a[0]
+    for k in range(1, K + 1):
+        c[k] = (-1.0) ** k * a[k] / 2.0
+    half = L // 2
+    for r in range(rows):
+        x = X[r]
+        o = out[r]
+        for n in range(nk):
+            acc = c[0] * x[np.uint64(n)]
+            if n >= K and n + K <= half:  # inside: no symmetry needed
+                for k in range(1, K + 1):
+                    acc += c[k] * (x[np.uint64(n - k)] + x[np.uint64(n + k)])
+            else:
+                for k in range(1, K + 1):
+                    for i in (n - k, n + k):
+                        j = i % L
+                        acc += c[k] * (np.conj(x[L - j]) if j > half else x[j])
+            o[n] = (acc.real * acc.real + acc.imag * acc.imag) * scale2[n]
 
 
 @numba.njit(nogil=True, cache=True, fastmath=True)

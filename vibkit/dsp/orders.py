@@ -445,46 +445,78 @@ def _blocks(a: AngleSignal, revs_per_block: int | None, overlap: float) -> tuple
     return L, out
 
 
+def _cosine_terms(window: str, L: int) -> tuple[float, ...] | None:
+    """The general-cosine coefficients of `window` (``w = sum a_k cos(k x)``, x from -pi, periodic), or
+    None for a window that is not one or a block too short for its terms to stay apart (L <= 2 K)."""
+    from .stft import _COSINE_TERMS
+
+    a = (1.0,) if window == "boxcar" else _COSINE_TERMS.get(window)
+    return a if a is not None and L > 2 * (len(a) - 1) else None
+
+
 def _block_powers(a: AngleSignal, L: int, blocks: list[tuple[int, int]], window: str, scaling: str,
                   max_order: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                                               float, int]:
-    """Squared scaled amplitude per block (n_blocks, n_orders), block mean speeds, ENBW in orders."""
+    """Squared scaled amplitude per block (n_blocks, n_orders), block mean speeds, ENBW in orders.
+
+    A general-cosine window (every one of :data:`~vibkit.dsp.stft.WINDOWS`) is applied to the kept bins of
+    the block's transform (:func:`._kernels.cosine_windowed_power`) and the mean taken out of bin 0, instead of
+    multiplying the samples: an hour's whole-record block is transformed where it lies, without the copy,
+    the window's 2e7 points or the products (0.6 s of the 1.8 s this took; the same spectrum to rounding).
+    Its sums are in closed form: ``sum w = L a_0``, ``sum w**2 = L (a_0**2 + sum_k a_k**2 / 2)``."""
     from scipy import fft
 
-    w = window_array(window, L)
-    two = np.full(L // 2 + 1, 2.0)
-    two[0] = 1.0
-    if L % 2 == 0:
-        two[-1] = 1.0
-    scale = two / w.sum()
-    if scaling == "rms":
-        scale = scale / np.where(two == 2.0, np.sqrt(2.0), 1.0)
+    from ._kernels import cosine_windowed_power
+
+    spr = a.samples_per_rev
     # the kept orders only (rfftfreq of a whole-record block is 1e7 values, of which max_order's few are kept)
-    n_keep = min(L // 2 + 1, int(np.floor((max_order + 1e-9) * L / a.samples_per_rev)) + 1)
-    orders = np.arange(n_keep) * (1.0 / (L * (1.0 / a.samples_per_rev)))  # as np.fft.rfftfreq
+    n_keep = min(L // 2 + 1, int(np.floor((max_order + 1e-9) * L / spr)) + 1)
+    orders = np.arange(n_keep) * (1.0 / (L * (1.0 / spr)))  # as np.fft.rfftfreq
     while n_keep > 1 and orders[-1] > max_order + 1e-9:
         n_keep -= 1
         orders = orders[:n_keep]
-    scale2 = scale[:n_keep] ** 2
+    terms = _cosine_terms(window, L)
+    if terms is None:
+        w = window_array(window, L)
+        w_sum, w2_sum = float(w.sum()), float(np.sum(w**2))
+    else:
+        w_sum = L * terms[0]
+        w2_sum = L * (terms[0] ** 2 + 0.5 * sum(t * t for t in terms[1:]))
+    two = np.full(n_keep, 2.0)
+    two[0] = 1.0
+    if L % 2 == 0 and n_keep == L // 2 + 1:
+        two[-1] = 1.0
+    scale = two / w_sum
+    if scaling == "rms":
+        scale = scale / np.where(two == 2.0, np.sqrt(2.0), 1.0)
+    scale2 = scale**2
     pw = np.empty((len(blocks), n_keep))
     spd = np.empty(len(blocks))
-    n_nan = 0
     k_kmh = _KMH * a.wheel_radius_m / a.shaft_order  # speed_kmh is a computed property: not per block
     for j0 in range(0, len(blocks), 256):
         chunk = blocks[j0:j0 + 256]
-        seg = np.stack([a.values[b0:b1] for b0, b1 in chunk])  # a copy, windowed in place
-        seg -= seg.mean(axis=1, keepdims=True)
-        seg *= w
-        X = fft.rfft(seg, axis=1, overwrite_x=True)[:, :n_keep]
-        del seg
+        if terms is not None and len(chunk) == 1:  # one block (the whole record): transformed in place
+            seg = a.values[chunk[0][0]:chunk[0][1]][None, :]
+        else:
+            seg = np.stack([a.values[b0:b1] for b0, b1 in chunk])
+        mean = seg.mean(axis=1)
         p = pw[j0:j0 + len(chunk)]
-        np.multiply(X.real, X.real, out=p)
-        p += X.imag * X.imag
-        p *= scale2
+        if terms is None:
+            seg -= mean[:, None]
+            seg *= w
+            X = fft.rfft(seg, axis=1, overwrite_x=True)[:, :n_keep]
+            np.multiply(X.real, X.real, out=p)
+            p += X.imag * X.imag
+            p *= scale2
+        else:
+            X = fft.rfft(seg, axis=1)
+            X[:, 0] -= mean * L  # the DFT of x - mean
+            cosine_windowed_power(X, np.asarray(terms), L, scale2, p)
+        del seg, X
         spd[j0:j0 + len(chunk)] = [a.shaft_hz[b0:b1].mean() * k_kmh for b0, b1 in chunk]
     bad = ~np.isfinite(pw).all(axis=1)
     n_nan = int(bad.sum())
-    enbw_orders = a.samples_per_rev * np.sum(w**2) / np.sum(w) ** 2
+    enbw_orders = spr * w2_sum / w_sum**2
     return orders, pw, spd, float(enbw_orders), n_nan
 
 
