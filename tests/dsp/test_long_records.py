@@ -57,6 +57,27 @@ def test_local_period_resolves_a_fraction_of_a_sample() -> None:
     assert np.abs(p[20:-20] - 3.4).max() < 0.2
 
 
+@pytest.mark.parametrize("n", [1, 2, 7, 14, 15, 16, 1000])
+def test_local_period_kernel_equals_median_filter_and_window_mean(n: int) -> None:
+    """The one-pass kernel against the plain statement: scipy's running median (edges repeated), the
+    whole intervals (0.6..1.4 of their own median), their mean over the window clipped to the record
+    (np.convolve of the masked intervals and of the mask), the median where none is whole. Only the
+    order of the sums differs: 1e-12."""
+    from scipy.ndimage import median_filter
+
+    rng = np.random.default_rng(n)
+    d = np.floor(rng.uniform(2.0, 5.0, n) * 4) / 4  # quantised: ties in the sorted window
+    d[rng.random(n) < 0.05] *= 2  # missing pulses
+    d[rng.random(n) < 0.05] *= 0.3  # extra pulses
+    win = 15 if n >= 15 else max(1, (n // 2) * 2 - 1)
+    p0 = median_filter(d, size=win, mode="nearest")
+    ok = (d > 0.6 * p0) & (d < 1.4 * p0)
+    box = np.ones(win)
+    s_, c_ = np.convolve(np.where(ok, d, 0.0), box, "same"), np.convolve(ok.astype(float), box, "same")
+    want = np.where(c_ > 0, s_ / np.maximum(c_, 1), p0)
+    np.testing.assert_allclose(_local_period(d), want, rtol=1e-12, atol=0)
+
+
 def test_tacho_40_min_90_pulses_per_rev_is_exact() -> None:
     """The issue's case: 40 min at 10 kHz, 90 pulses/rev, 100 -> 320 km/h (3.4 samples a pulse at the
     top). No pulse is missing or extra; the speed is within 0.1 % (the issue's goal); measured 4e-4 at

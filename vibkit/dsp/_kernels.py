@@ -11,12 +11,14 @@ from numpy.typing import NDArray
 
 __all__ = [
     "accumulate_power",
+    "bin_sums",
     "bspline_coefficients",
     "bspline_eval_at",
     "cosine_window",
     "cosine_windowed_power",
     "fir_decimate",
     "invert_revs",
+    "local_period",
     "resample_revs",
     "ridge_path",
     "scaled_magnitude",
@@ -46,12 +48,15 @@ def schmitt_state() -> NDArray[np.float64]:
 
 @numba.njit(**_NJIT)
 def schmitt_crossings_block(x: NDArray, lo: float, hi: float, mid: float, offset: int,
-                            state: NDArray[np.float64]) -> NDArray[np.float64]:
+                            state: NDArray[np.float64], scale: float = 1.0, shift: float = 0.0
+                            ) -> NDArray[np.float64]:
     """:func:`schmitt_crossings` of one block of a longer signal whose first sample has index `offset`.
 
     `state` (from :func:`schmitt_state`, updated in place) carries the trigger from one block to the
     next, so the edges of consecutive blocks are those of the whole signal. Indices are absolute
-    (``offset + i``); they are exact integers plus the sub-sample fraction.
+    (``offset + i``); they are exact integers plus the sub-sample fraction. The samples are
+    ``x * scale + shift`` in float64 (a scaled integer channel read as stored, without a float64 copy;
+    the same values as converting it first).
     """
     n = x.shape[0]
     out = np.empty(n // 2 + 2, dtype=np.float64)
@@ -61,7 +66,7 @@ def schmitt_crossings_block(x: NDArray, lo: float, hi: float, mid: float, offset
     a = state[2]
     b = state[3]
     for i in range(n):
-        v = x[i]
+        v = np.float64(x[i]) * scale + shift
         gi = offset + i
         if v != v:  # NaN
             armed = False
@@ -85,6 +90,86 @@ def schmitt_crossings_block(x: NDArray, lo: float, hi: float, mid: float, offset
     state[2] = a
     state[3] = b
     return out[:k].copy()  # not a view: the buffer is sized for the worst case
+
+
+@numba.njit(**_NJIT)
+def bin_sums(t: NDArray[np.float64], y: NDArray[np.float64], n_bins: int
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Count, sum of ``t - t[0]`` and sum of ``y - y[0]`` in each of `n_bins` equal bins of
+    ``t[0]..t[-1]`` (the last closed): what three ``np.bincount`` calls give, in one pass, the same sums
+    (added in the same order)."""
+    n = t.shape[0]
+    cnt = np.zeros(n_bins, dtype=np.float64)
+    st = np.zeros(n_bins, dtype=np.float64)
+    sy = np.zeros(n_bins, dtype=np.float64)
+    t0 = t[0]
+    y0 = y[0]
+    span = t[n - 1] - t0
+    for i in range(n):
+        dt = t[i] - t0
+        b = min(np.int64(dt / span * n_bins), n_bins - 1)
+        cnt[b] += 1.0
+        st[b] += dt
+        sy[b] += y[i] - y0
+    return cnt, st, sy
+
+
+@numba.njit(**_NJIT)
+def local_period(d: NDArray[np.float64], win: int) -> NDArray[np.float64]:
+    """At each interval ``d[i]``: the mean of the intervals ``d[j]``, j within ``i +- win // 2`` (clipped
+    to the record), that lie within 0.6..1.4 of their own running median ``p0[j]`` (`win` odd, edges
+    repeated, as ``scipy.ndimage.median_filter(d, win, mode="nearest")``); ``p0[i]`` where none does.
+
+    A sorted window (each step drops the leaving interval and inserts the entering one), then each
+    mean summed from its own `win` terms (not as a difference of running sums over the record, whose
+    rounding grows with it): temporaries of 9 bytes an interval.
+    """
+    n = d.shape[0]
+    h = win // 2
+    out = np.empty(n, dtype=np.float64)  # the running median first
+    if n == 0:
+        return out
+    w = np.empty(win, dtype=np.float64)  # the window, sorted
+    for k in range(win):  # window of i = 0: d[0] repeated h + 1 times, then d[1..h] (clipped)
+        w[k] = d[min(max(k - h, 0), n - 1)]
+    w.sort()
+    out[0] = w[h]
+    for i in range(1, n):  # slide: d[clip(i - h - 1)] leaves, d[clip(i + h)] enters
+        leaving = d[min(max(i - h - 1, 0), n - 1)]
+        entering = d[min(i + h, n - 1)]
+        if leaving != entering:
+            k = 0
+            while w[k] != leaving:
+                k += 1
+            while k > 0 and w[k - 1] > entering:
+                w[k] = w[k - 1]
+                k -= 1
+            while k < win - 1 and w[k + 1] < entering:
+                w[k] = w[k + 1]
+                k += 1
+            w[k] = entering
+        out[i] = w[h]
+    # whole periods: within 0.6..1.4 of their own median
+    g = np.empty(n + 2 * h, dtype=np.float64)  # d where whole, else 0; h zeros each side (clipped window)
+    c = np.zeros(n + 2 * h, dtype=np.int8)
+    g[:h] = 0.0
+    g[n + h:] = 0.0
+    for j in range(n):
+        v = d[j]
+        ok = v > 0.6 * out[j] and v < 1.4 * out[j]
+        g[h + j] = v if ok else 0.0
+        c[h + j] = 1 if ok else 0
+    for i in range(n):
+        gi = g[i:i + win]
+        ci = c[i:i + win]
+        acc = 0.0
+        cnt = 0
+        for k in range(win):
+            acc += gi[k]
+            cnt += ci[k]
+        if cnt > 0:
+            out[i] = acc / cnt
+    return out
 
 
 @numba.njit(**_NJIT)
