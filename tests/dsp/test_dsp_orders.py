@@ -211,6 +211,20 @@ def test_window_applied_to_the_bins_equals_windowing_the_samples(window: str, L:
     np.testing.assert_allclose(got, want * scale2, rtol=0, atol=1e-12 * want.max())
 
 
+@pytest.mark.parametrize("L", [1100 * 1024, 2 * 524309])  # 1024 rows of 1100; 2 x a prime: one rfft
+def test_fourstep_transform_equals_rfft(L: int) -> None:
+    """The whole-record block's transform (columns, twiddles, half the rows, gathered) against one
+    rfft: the same bins to rounding, 1e-13 of the largest (seen: 6e-16)."""
+    from scipy import fft
+
+    from vibkit.dsp.orders import _rfft_bins
+
+    x = np.random.default_rng(1).normal(size=L) + np.sin(2 * np.pi * 0.1234 * np.arange(L))
+    want = fft.rfft(x)
+    got = _rfft_bins(x, L // 2 + 1)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
+
+
 def test_angle_resample_equals_full_filter_then_decimate(runup: SpeedReference) -> None:
     """The chunked path (fused inversion + B-spline at m spr, then only the kept outputs of the order
     filter) against the straightforward one: every time by the exact inverse of the whole reference,

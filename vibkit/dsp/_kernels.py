@@ -17,6 +17,8 @@ __all__ = [
     "cosine_window",
     "cosine_windowed_power",
     "fir_decimate",
+    "fourstep_bins",
+    "fourstep_twiddle",
     "invert_revs",
     "local_period",
     "resample_revs",
@@ -460,6 +462,48 @@ def cosine_windowed_power(X: NDArray[np.complex128], a: NDArray[np.float64], L: 
                         j = i % L
                         acc += c[k] * (np.conj(x[L - j]) if j > half else x[j])
             o[n] = (acc.real * acc.real + acc.imag * acc.imag) * scale2[n]
+
+
+@numba.njit(**_NJIT)
+def fourstep_twiddle(A: NDArray[np.complex128], N: int) -> None:
+    """``A[k1, n2] *= exp(-2 pi i n2 k1 / N)`` in place (the four-step FFT's twiddle factors).
+
+    Each factor is the product of two tabulated ones, ``k1 = 64 b + a``: ``W^(n2 a) W^(64 b n2)``, whose
+    phases are reduced exactly in integers (``(a n2) mod N``) before the cosine and sine: 2 roundings
+    a factor instead of one sincos per element (1e7 of them for an hour's block)."""
+    rows, N2 = A.shape
+    B = 64
+    nh = (rows + B - 1) // B
+    lo = np.empty((B, N2), dtype=np.complex128)
+    hi = np.empty((nh, N2), dtype=np.complex128)
+    for a in range(B):
+        for n2 in range(N2):
+            ph = -2.0 * np.pi * ((a * n2) % N) / N
+            lo[a, n2] = complex(np.cos(ph), np.sin(ph))
+    for b in range(nh):
+        for n2 in range(N2):
+            ph = -2.0 * np.pi * ((b * B * n2) % N) / N
+            hi[b, n2] = complex(np.cos(ph), np.sin(ph))
+    for k1 in range(rows):
+        tl = lo[k1 % B]
+        th = hi[k1 // B]
+        row = A[k1]
+        for n2 in range(N2):
+            row[n2] *= tl[n2] * th[n2]
+
+
+@numba.njit(**_NJIT)
+def fourstep_bins(C: NDArray[np.complex128], N1: int, n_out: int) -> NDArray[np.complex128]:
+    """Bins 0..n_out-1, in order, of the real DFT whose four-step rows are `C`: ``X[k1 + N1 k2] = C[k1, k2]``
+    for ``k1 <= N1 / 2`` and, the input being real, ``conj(C[N1 - k1, N2 - 1 - k2])`` above."""
+    N2 = C.shape[1]
+    out = np.empty(n_out, dtype=np.complex128)
+    h = N1 // 2
+    for k in range(n_out):
+        k1 = k % N1
+        k2 = k // N1
+        out[k] = C[k1, k2] if k1 <= h else np.conj(C[N1 - k1, N2 - 1 - k2])
+    return out
 
 
 @numba.njit(nogil=True, cache=True, fastmath=True)
