@@ -29,6 +29,7 @@ from ..config import ModelConfig, dumps_config
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Recording
+from . import crossing
 from .acceptance import Verdict, judge, local_misfit
 from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
@@ -226,6 +227,8 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
         comps, _feats = first_structure if cur is before else locate_structure(cur, cfg, alpha=alpha)
         if modes is not None:  # the poles the model lacks, after the located lines and resonances
             comps = [*comps, *modal_components(modes, cfg, cur, comps)]
+        # hook (vibkit.compare.crossing, docs/diagnose.md 3d): a mode only an order line sweeping through it shows, last
+        comps = [*comps, *crossing.crossing_components(cur, cfg, comps, alpha=alpha)]
         queue = candidate_queue(cfg, cur, comps, handled, modes=modes)
         if not queue:
             break
@@ -331,6 +334,7 @@ def candidate_queue(config: ModelConfig, comparisons: Sequence[Comparison], comp
         cands = candidates_for(comp, config, comparisons, scale=scale, context=components)
         if modes is not None:
             cands = [_with_modal(c, modes) for c in cands]
+        cands = [crossing.with_evidence(c) for c in cands]  # hook: which lines crossed it where (docs 3d)
         if cands:
             queue.append((comp, cands))
     if tq and modes is not None and modes.tracked and not tq[0].component.source.startswith("operational"):
@@ -364,6 +368,8 @@ def _relocator(comp: MismatchComponent, cand: Candidate, res: FitResult, alpha: 
     """The detector that located `comp`, run on the model with the fitted term: does it still find it?"""
     if cand.physics == "torque_dependent_stiffness" and comp.z != comp.z:  # located by the torque comparison
         return lambda: bool(torque_candidates(res.config, res.comparisons, modelled_too=True))
+    if crossing.is_crossing(comp):  # hook (docs 3d): does the crossing detector still find it?
+        return lambda: crossing.crossing_located_at(comp, res.comparisons, res.config, alpha=alpha)
     if is_modal(comp):  # located as a pole the config lacked: does the model now hold a mode there?
         return lambda: not any(abs(m.freq_hz - comp.frequency_hz) <= max(0.5 * comp.width_hz, 0.02 * comp.frequency_hz)
                                for m in res.config.modes)
