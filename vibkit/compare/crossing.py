@@ -17,22 +17,30 @@ for a fixed-frequency feature in at least half of the speed bins, passes it over
    standard deviations over their floor. Its scatter is the chi-square scatter of the band's power:
    ``var = 1.9 n_b F^2 + 3 F L`` (n_b bins of floor F, line power L; adjacent Hann bins correlate, 4/9
    in power).
-2. **A transmissibility fit per line** (:func:`_track_gains`): the measured/model power ratio in dB
-   against ``ln f`` is either a smooth trend (a polynomial of degree 0-3 in ``ln f``: the transfer-path
-   error and an excitation that grows faster or slower with speed than modelled) or that trend plus a
-   single-degree-of-freedom amplification ``10 log10(1 + A (2 zeta)^2 |H(f; fn, zeta)|^2)`` (A the
-   peak power ratio). The residual variance is the frames' chi-square scatter plus one variance the
-   data show beyond it (maximum likelihood). The gain is the drop of the Bayesian information criterion
-   (each trend degree charged ``ln n``), so a one-sided rise (a run that ends just above the mode)
-   counts only where the resonance shape explains it better than the trend's own freedom can.
+2. **A transmissibility fit per line** (:func:`_local_gain`): the measured/model power ratio in dB
+   against ``ln f``, over the frames within ``fn (1 +- 0.25)``, is either a local trend (a line of degree
+   0-1 in ``ln f``, its degree chosen by its own information criterion: the transfer-path error and an
+   excitation that grows faster or slower with speed than modelled) or that trend plus a
+   single-degree-of-freedom amplification ``10 log10(1 + A (2 zeta r)^2 |H(f; fn, zeta)|^2)`` (A >= 0
+   the peak power ratio, 1-39 dB). The residual variance is each frame's chi-square scatter plus one
+   variance the data show beyond it (moment estimate). The statistic is the likelihood ratio; a
+   one-sided rise (a run that ends just above the mode) counts only where the resonance shape explains
+   it better than the trend's own slope, which the information criterion decides. Two structures'
+   transfer functions differ in detail everywhere, so one track's likelihood ratios over all the places
+   it is tested (most hold no mode) are wider than chi-square: their 75th percentile over the
+   chi-square's is the track's dispersion (quasi-likelihood, at least 1), and every ratio is divided by
+   it (:func:`_track_gains`).
 3. **Lines pooled at a common fn** (:func:`find_crossings`): a mode sits at one frequency whatever
-   the order, so the gains of every line (and channel) whose sweep covers ``fn`` add; an excitation
-   that peaks at a speed puts its lines' peaks at different frequencies. ``fn`` is searched on a
-   grid of 0.25 % steps inside the swept ranges, ``zeta`` on 0.005-0.08. A crossing is reported when
-   the pooled likelihood ratio (nested: the same trend degree) exceeds the chi-square quantile
-   (one amplitude per line) of a family-wise ``alpha`` = 1 % Bonferroni-divided over every line and
-   every (fn, zeta) tested, and the pooled information criterion prefers the resonance
-   (``delta BIC = 2 G - (2 + m) ln n > 0``, m lines with an amplitude, n frames).
+   the order, so the likelihood ratios of every line whose sweep covers ``fn`` add (a line on several
+   channels counts once, by its best channel: its excitation is common to them); an excitation that
+   peaks at a speed puts its lines' peaks at different frequencies. ``fn`` is searched every
+   ``zeta / 2`` inside the swept ranges, ``zeta`` in 0.005-0.04 (a lightly damped mode; a broad one is
+   excited by the broadband and is the structure stage's). A crossing is reported when the pooled
+   likelihood ratio exceeds the chi-square quantile (one amplitude per line) of a family-wise
+   ``alpha`` = 1 % Bonferroni-divided over every line and channel and every (fn, zeta) tested, the
+   pooled information criterion prefers the resonance (``delta BIC = sum(LR - ln n) - 2 ln N > 0``,
+   fn and zeta charged once), and the measured lines themselves rise there by more than the model's
+   lines, inverted, fall there (a notch of the model raises the ratio too).
 4. A frequency a mode of the config explains (within 6 % or its half-power band, as the structure
    stage's :func:`vibkit.compare.structure._known_mode`) is not searched; nor one a located component
    already holds.
