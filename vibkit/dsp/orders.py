@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -171,21 +172,26 @@ def _resample_segment(coef: NDArray[np.float64], t_first: float, fs_eff: float, 
     low-passed + decimated in the order domain, chunk by chunk (memory bounded).
 
     Each chunk takes the oversampling its own slowest speed needs (:func:`_chunk_oversampling`, at most
-    `m`): on a run-up from 100 to 320 km/h at 10 kHz and 256/rev the upper 70 % of the revolutions need
-    none, and resampling them directly instead of at 2 spr through the 89-tap order filter halves the
-    cost; the pass band is the same (the order filter's ripple is < 0.03 %)."""
+    `m`): on a run-up from 100 to 320 km/h at 10 kHz and 256/rev the first chunks need 3, the rest 2,
+    and none where ``spr * f >= fs``; the pass band is the same (the order filter's ripple is < 0.03 %).
+    The chunks are independent (each reads its own margin of the filter's half length) and the kernels
+    release the GIL: they run on up to 4 threads, each writing its own slice (an hour: 0.7 -> 0.4 s on
+    2 cores; the same values whatever the number of threads)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from ._kernels import fir_decimate, resample_revs
 
     vals = np.empty(n_out)
     hz = np.empty(n_out)
-    filters: dict[int, NDArray[np.float64]] = {}
-    for c0 in range(0, n_out, _CHUNK // m):
+    filters = {mc: _order_filter(mc) for mc in range(2, m + 1)}
+
+    def chunk(c0: int) -> None:
         c1 = min(n_out, c0 + _CHUNK // m)
         mc = _chunk_oversampling(fs_content, ts, fs_, cum, r0, k0 + c0, k0 + c1 - 1, spr, m)
         if mc == 1:
             vals[c0:c1], hz[c0:c1] = resample_revs(coef, t_first, fs_eff, ts, fs_, cum, k0 + c0, c1 - c0, 1.0 / spr, r0)
-            continue
-        h = filters.setdefault(mc, _order_filter(mc))
+            return
+        h = filters[mc]
         d = (h.size - 1) // 2
         jmin, jmax = mc * k0, mc * (k0 + n_out - 1)
         j_lo, j_hi = mc * (k0 + c0) - d, mc * (k0 + c1 - 1) + d
@@ -196,7 +202,16 @@ def _resample_segment(coef: NDArray[np.float64], t_first: float, fs_eff: float, 
             v = np.pad(v, (a - j_lo, j_hi - b), mode="reflect")
         # y[k] = sum_i h[i] v[(q0 + k) m - i], centred on hi-rate index m (k0 + c0 + k)
         vals[c0:c1] = fir_decimate(v, h, mc, 2 * d // mc, c1 - c0)
-    return vals, hz, int(_order_filter(m).size) if m > 1 else 0
+
+    starts = range(0, n_out, _CHUNK // m)
+    threads = min(4, os.cpu_count() or 1, len(starts))
+    if threads > 1:
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(chunk, starts))  # list(): a chunk's exception is raised here
+    else:
+        for c0 in starts:
+            chunk(c0)
+    return vals, hz, int(filters[m].size) if m > 1 else 0
 
 
 def _valid_spans(speed: SpeedReference, shaft_order: float, f_floor: float,
