@@ -216,3 +216,23 @@ def test_a_listed_mode_the_measurement_places_elsewhere_is_a_correction_not_a_fi
     assert next(m for m in res.config_after.modes if m.name == "x").freq_hz == pytest.approx(733.0, rel=0.01)
     js = res.to_json()
     assert js["findings"] == [] and js["corrections"][0]["parameters"]["replaces"] == "x"
+
+
+def test_a_mode_whose_half_power_band_leaves_the_fitted_window_is_no_resonance(base_config) -> None:
+    from vibkit.compare.fit import fit_window, resonance_observed
+    from vibkit.compare.mismatch import MismatchComponent
+
+    rec = toy_recording(base_config, duration_s=4.0)
+    cmp = compare(rec, base_config, simulator=toy_simulate, speed=speed_of_rec(rec, base_config))
+    df = float(cmp.channels[0].frequency_hz[1] - cmp.channels[0].frequency_hz[0])
+    line = MismatchComponent(kind="frequency", sign="excess", order=float("nan"), frequency_hz=55.0, z=5.0, z_other=0.0,
+                             excess_db=3.0, peak_db=3.0, speed_kmh=(200.0, 200.0), n_bins=1, n_observed=1,
+                             model_above_floor_db=0.0, channels=("GB_Z",), source="toy")
+    assert fit_window(line) == pytest.approx((44.0, 66.0))
+    # both sides seen: a lightly damped mode at the line
+    assert resonance_observed(line, [cmp], 55.0, 0.02) == ""
+    # the upper half-power frequency (68.4 Hz) lies beyond the window: a level slope across it, not a resonance
+    why = resonance_observed(line, [cmp], 58.4, 0.172)
+    assert "runs out of the 44.0-66.0 Hz" in why
+    # one cell in from the edge: a band reaching the last cell is not seen to fall
+    assert resonance_observed(line, [cmp], 55.0, (11.0 - 0.5 * df) / 55.0) != ""

@@ -196,7 +196,7 @@ def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],
     if comp.width_hz > 0:
         return _fit_hump(comp, comparisons, trial)
     f0 = comp.frequency_hz
-    prof = _excess_profile(comp, comparisons, trial, 0.8 * f0, 1.2 * f0)
+    prof = _excess_profile(comp, comparisons, trial, *fit_window(comp))
     if prof is None:
         return f0, 0.02
     f, e = prof
@@ -256,6 +256,31 @@ def _sdof_power(ff: np.ndarray, fn: float, zeta: float) -> np.ndarray:
     return 1.0 / ((1 - r * r) ** 2 + (2 * zeta * r) ** 2)
 
 
+def fit_window(comp: MismatchComponent) -> tuple[float, float]:
+    """The frequencies (Hz) a mode is fitted over: +-20 % of a line's frequency, a hump's +-max(20 %, its width)."""
+    f0 = comp.frequency_hz
+    half_bw = max(0.2 * f0, comp.width_hz)
+    return f0 - half_bw, f0 + half_bw
+
+
+def resonance_observed(comp: MismatchComponent, comparisons: Sequence[Comparison], freq_hz: float,
+                       damping_ratio: float) -> str:
+    """Why a fitted mode's shape was not observed ("" when it was).
+
+    A resonance is identified only where its shape is seen: both half-power frequencies ``f_n (1 +- zeta)``
+    inside the window the fit read (:func:`fit_window`), one frequency cell in from its edges, so that the
+    response is seen to fall on both sides. A fit whose band runs out of the window describes a level slope
+    across it — a transfer-path error, which a real model's paths have by 5-20 dB — not a resonance.
+    """
+    lo, hi = fit_window(comp)
+    df = float(np.diff(comparisons[0].channels[0].frequency_hz[:2])[0])
+    a, b = freq_hz * (1 - damping_ratio), freq_hz * (1 + damping_ratio)
+    if a >= lo + df and b <= hi - df:
+        return ""
+    return (f"its half-power band {a:.1f}-{b:.1f} Hz (zeta {damping_ratio:.3f}) runs out of the {lo:.1f}-{hi:.1f} Hz "
+            "it was fitted over: no resonance shape observed, a level slope")
+
+
 def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
               trial: Sequence[Comparison] | None) -> tuple[float, float]:
     """:func:`fit_mode_shape` for a broad hump: least squares in dB of ``P_top = 10^(c/10) (P_model + A |H|^2 P_ref)``.
@@ -268,14 +293,14 @@ def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
     from .mismatch import broadband_level
 
     f0 = comp.frequency_hz
-    half_bw = max(0.2 * f0, comp.width_hz)
+    lo, hi = fit_window(comp)
     rows = []  # (f, 10 log10 P_top, P_model / P_ref)
     for k, cmp in enumerate(comparisons):
         for c in cmp.channels:
             if c.channel not in comp.channels:
                 continue
             f = c.frequency_hz
-            sel = (f > f0 - half_bw) & (f < f0 + half_bw)
+            sel = (f > lo) & (f < hi)
             top = c.measured_f if trial is None else trial[k].channel(c.channel).model_f
             pt, p0 = broadband_level(top[:, sel]), broadband_level(c.model_f[:, sel])
             ok = np.isfinite(pt) & np.isfinite(p0) & (pt > 0) & (p0 > 0)
@@ -434,6 +459,10 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
                         f"band of the known mode {known.name!r}")
             log.info("structural_mode %s (%.1f Hz): a level mismatch of that mode", rejected, known.freq_hz)
             mis = math.inf
+        elif why := resonance_observed(comp, before, float(par["freq_hz"]), float(par["damping_ratio"])):
+            # both sides of the resonance must be seen, as the structure stage requires of a line or resonance
+            log.info("structural_mode at %.1f Hz: %s", comp.frequency_hz, why)
+            rejected, mis = why, math.inf
         elif float(par["damping_ratio"]) >= 0.9 * ZETA_MAX:
             # the fit ran into its damping bound: the excess has no resonance shape (a broad level error), so
             # the candidate cannot win whatever the misfit says
