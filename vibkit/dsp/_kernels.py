@@ -27,6 +27,7 @@ __all__ = [
     "schmitt_crossings",
     "schmitt_crossings_block",
     "schmitt_state",
+    "whole_periods",
 ]
 
 _NJIT = {"nogil": True, "cache": True}
@@ -172,6 +173,23 @@ def local_period(d: NDArray[np.float64], win: int) -> NDArray[np.float64]:
         if cnt > 0:
             out[i] = acc / cnt
     return out
+
+
+@numba.njit(**_NJIT)
+def whole_periods(edges: NDArray[np.float64], period: NDArray[np.float64], max_missing: int
+                  ) -> tuple[NDArray[np.int64], int]:
+    """Periods in each interval between consecutive `edges`, ``max(1, rint(d / period))`` (``d`` the
+    interval), and the missing pulses they imply outside gaps (intervals of more than ``max_missing + 1``
+    periods): the numpy passes' values without their four temporaries over the pulses."""
+    n = edges.shape[0] - 1
+    n_per = np.empty(max(n, 0), dtype=np.int64)
+    missing = 0
+    for i in range(n):
+        c = max(1, np.int64(np.rint((edges[i + 1] - edges[i]) / period[i])))
+        n_per[i] = c
+        if c <= max_missing + 1:
+            missing += c - 1
+    return n_per, missing
 
 
 @numba.njit(**_NJIT)

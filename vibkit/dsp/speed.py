@@ -297,9 +297,10 @@ def _remove_extra(te: NDArray[np.float64], period: NDArray[np.float64]) -> tuple
     removal leaves the joined interval closest to a whole number of periods (when that is closer
     than the short interval is to one period). Removing a true pulse by mistake costs nothing in
     the count: the joined interval then reads as two periods, i.e. one missing pulse."""
+    short = np.flatnonzero(np.diff(te) < 0.75 * period)
+    if short.size == 0:  # a clean tacho: no copy of the edges
+        return te, 0
     keep = np.ones(te.size, bool)
-    d = np.diff(te)
-    short = np.flatnonzero(d < 0.75 * period)
     n_removed = 0
     for i in short:
         # pulses i and i+1 are too close; find kept neighbours
@@ -467,17 +468,17 @@ def speed_from_tacho(ch: Channel, *, pulses_per_rev: int, wheel_radius_m: float,
     # sample-quantised edge on either side of the 0.75-period rule, and a median of quantised
     # intervals is itself quantised (3 or 4 samples for a 3.4-sample pulse): see _local_period.
     n_edges = int(idx.size)
+    from ._kernels import whole_periods
+
     period = _local_period(np.diff(idx))
     idx, n_extra = _remove_extra(idx, period)
     te = ch.start_time + idx / ch.fs
-    d = np.diff(idx)
     if n_extra:  # else the edges are the same and so is their period (a second pass took 0.4 s an hour)
-        period = _local_period(d)
-    n_per = np.maximum(1, np.rint(d / period)).astype(np.int64)
+        period = _local_period(np.diff(idx))
+    n_per, n_missing = whole_periods(idx, period, max_missing)
     gap = n_per > max_missing + 1
-    n_missing = int(np.sum(np.where(gap, 0, n_per - 1)))
     med_hz = 1.0 / (float(np.median(period)) / ch.fs * pulses_per_rev)
-    del idx, d, period
+    del idx, period
     # split at gaps
     bounds = np.concatenate([[0], np.flatnonzero(gap) + 1, [te.size]])
     spacing = smoothing_s if smoothing_s is not None else max(0.2, 2.0 / med_hz, 64.0 / (med_hz * pulses_per_rev))
