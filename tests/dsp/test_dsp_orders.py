@@ -254,6 +254,19 @@ def test_angle_resample_equals_full_filter_then_decimate(runup: SpeedReference) 
     np.testing.assert_allclose(a.values[inner], want[inner], rtol=0, atol=1e-10 * np.abs(want).max())
 
 
+@pytest.mark.parametrize("n", [1023, 1024, 1025, 1026, 1027, 100_003])  # every n mod 4
+def test_four_lane_prefilter_equals_one_pass_and_scipy(n: int) -> None:
+    """The prefilter run as 4 lanes, each warmed up over 40 samples (|z|**40 = 1e-23), against the one
+    causal + one anti-causal pass and scipy: to rounding (1e-13 of the largest), any length."""
+    from vibkit.dsp._kernels import _bspline_coefficients_serial, bspline_coefficients
+
+    x = np.random.default_rng(n).normal(size=n).astype(np.float32)  # the hour's channels are float32
+    c = bspline_coefficients(x)
+    tol = 1e-13 * np.abs(c).max()
+    np.testing.assert_allclose(c, _bspline_coefficients_serial(x), rtol=0, atol=tol)
+    np.testing.assert_allclose(c, spline_filter1d(x.astype(np.float64), order=3, mode="mirror"), rtol=0, atol=tol)
+
+
 def test_nan_samples_stay_local_and_are_reported(runup: SpeedReference) -> None:
     ch, _ = order_locked(runup, {10.0: 1.0}, fs=5000.0)
     x = ch.values.copy()
