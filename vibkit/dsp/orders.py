@@ -352,7 +352,9 @@ def angle_resample(x: Channel, speed: SpeedReference, *, samples_per_rev: int = 
                 rb_ = _revs_at(ts, fs_, cum, min(tb, float(ts[-1]))) + r0 + reach_rev
                 q0, q1 = max(0, math.floor(ra_ * spr) - k0), min(n_out, math.ceil(rb_ * spr) - k0 + 1)
                 vals[q0:q1] = np.nan
-        out_r.append(np.arange(k0, k0 + n_out, dtype=np.float64) / spr)
+        revs = np.arange(k0, k0 + n_out, dtype=np.float64)
+        revs /= spr  # in place: a 2e7-sample segment's second array is 0.1 s of fresh pages
+        out_r.append(revs)
         out_v.append(vals)
         out_f.append(hz)
         out_s.append(np.full(n_out, len(seg_info), np.int32))
