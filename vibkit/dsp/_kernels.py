@@ -594,10 +594,15 @@ def fourstep_bins(C: NDArray[np.complex128], N1: int, n_out: int) -> NDArray[np.
     N2 = C.shape[1]
     out = np.empty(n_out, dtype=np.complex128)
     h = N1 // 2
-    for k in range(n_out):
-        k1 = k % N1
-        k2 = k // N1
-        out[k] = C[k1, k2] if k1 <= h else np.conj(C[N1 - k1, N2 - 1 - k2])
+    n_k2 = (n_out + N1 - 1) // N1
+    T = 16  # a tile of 16 k2 (columns of C) for all k1: each row's 16 values are read together
+    for t0 in range(0, n_k2, T):
+        t1 = min(n_k2, t0 + T)
+        for k1 in range(N1):
+            for k2 in range(t0, t1):
+                k = k1 + N1 * k2
+                if k < n_out:
+                    out[k] = C[k1, k2] if k1 <= h else np.conj(C[N1 - k1, N2 - 1 - k2])
     return out
 
 
