@@ -142,7 +142,7 @@ def local_period(d: NDArray[np.float64], win: int) -> NDArray[np.float64]:
         entering = d[min(i + h, n - 1)]
         if leaving != entering:
             k = 0
-            while w[k] != leaving:
+            while k < win - 1 and w[k] != leaving:  # bounded: never past the window, whatever d holds
                 k += 1
             while k > 0 and w[k - 1] > entering:
                 w[k] = w[k - 1]
