@@ -52,6 +52,7 @@ from .params import (
     model_params,
     transmission_error_tolerances_um,
 )
+from .rotating import CONNECTIONS, RotatingWheelset, line_of_action_angle, static_preload
 
 __all__ = ["DrivetrainModel", "Sensor", "build_model", "sensor_for"]
 
@@ -154,6 +155,9 @@ class DrivetrainModel:
     mode_names: tuple[str, ...] = ()
     wheelset_mode_names: tuple[str, ...] = ()
     notes: tuple[str, ...] = field(default_factory=tuple)
+    #: ``[model] wheelset_frame = "rotating"``: the wheelset modes' rotating couplings (K holds their rotation
+    #: average; the rows above hold only their fixed parts); None in the fixed frame
+    rotating: RotatingWheelset | None = None
 
     @property
     def ndof(self) -> int:
@@ -235,10 +239,9 @@ class DrivetrainModel:
             row[self.index(f"q_{mode.name}")] += stress_coefficient(mode, name, p) * 1e3  # MPa/mm -> MPa/m
         # the bending axle forces the housing through its two axle bearings (the constraint mode of the
         # interface the fixed-interface housing modes leave out): stress per mm of bore mismatch
-        s_bore = p["stress_bore_mpa_per_mm"]
-        s_bore = p["stress_modal_mpa_per_mm"] if s_bore is None else s_bore
-        for m in p.wheelset_modes if self.wheelset_mode_names else ():
-            row[self.index(f"q_{m.name}")] += s_bore * 1e3 * m.bore_tilt  # MPa/mm -> MPa/m
+        if self.rotating is None:
+            for m in p.wheelset_modes if self.wheelset_mode_names else ():
+                row[self.index(f"q_{m.name}")] += _bore_stress(p) * 1e3 * m.bore_tilt  # MPa/mm -> MPa/m
         # F_bracket: the force of the link on the housing, positive upwards (traction loads it positive)
         row -= (
             p["stress_bracket_mpa_per_kn"]
@@ -247,6 +250,22 @@ class DrivetrainModel:
             * self.j_bracket
         )
         return row
+
+    def stress_row_rotating(self, name: str) -> NDArray[np.float64]:
+        """Rotating frame: stress (MPa) per m of each wheelset mode's coordinate, times cos(θ + a_m) at run time.
+
+        The housing's bore mismatch is the vertical component of the mode's bending, ``bore_tilt q cos(θ + a)``.
+        Zero-length in the fixed frame (the bore term is then part of :meth:`stress_row`).
+        """
+        if self.rotating is None:
+            return np.zeros(0)
+        return _bore_stress(self.params) * 1e3 * self.rotating.bore_tilt
+
+
+def _bore_stress(p: ModelParams) -> float:
+    """stress_bore_mpa_per_mm, default stress_modal_mpa_per_mm."""
+    s_bore = p["stress_bore_mpa_per_mm"]
+    return float(p["stress_modal_mpa_per_mm"] if s_bore is None else s_bore)
 
 
 def mode_participation(mode: ModeSpec, sensor: Sensor) -> float:
@@ -351,6 +370,7 @@ def build_model(config: ModelConfig, params: ModelParams | None = None) -> Drive
 
     dofs = list(_BASE_DOFS) + [f"q_{m.name}" for m in config.modes]
     wmodes = p.wheelset_modes if config.structure.wheelset_flexible else ()
+    rotating = bool(wmodes) and p["wheelset_frame"] == "rotating"
     dofs += [f"q_{m.name}" for m in wmodes]
     n = len(dofs)
     ix = {d: k for k, d in enumerate(dofs)}
@@ -369,10 +389,19 @@ def build_model(config: ModelConfig, params: ModelParams | None = None) -> Drive
         return e("z_h") + e("beta_h", s)
 
     def wheelset_point(y: float, shape: str) -> NDArray[np.float64]:
+        # rotating frame: the modes' part of the row turns with the wheel (collected in rot_rows)
         v = e("z_w") + e("phi_w", y)
-        for m in wmodes:
+        for m in wmodes if not rotating else ():
             v[ix[f"q_{m.name}"]] += getattr(m, shape)
         return v
+
+    rot_rows: dict[str, tuple[NDArray[np.float64], NDArray[np.float64], float, float, float]] = {}
+
+    def rotating_row(conn: str, j0: NDArray[np.float64], shape: str, sign: float, k: float, c: float = 0.0,
+                     alpha: float = 0.0) -> None:
+        # the connection's fixed row j0, its modes' shapes (sign: + wheel side of u, - the other), its
+        # stiffness/damping: the rotation average sign^2 phi phi cos(a_m - a_n)/2 goes into K0 and C
+        rot_rows[conn] = (j0, np.array([sign * getattr(m, shape) for m in wmodes]), alpha, k, c)
 
     def spring(j: NDArray[np.float64], k: float, c: float = 0.0) -> None:
         K[:, :] += k * np.outer(j, j)
@@ -439,11 +468,17 @@ def build_model(config: ModelConfig, params: ModelParams | None = None) -> Drive
     spring(
         e("x_g") - cl * gear_seat, p["gear_axle_stiffness_n_per_m"], p["gear_axle_damping_ns_per_m"]
     )
+    if rotating:  # along the line of action: c_L cos(theta + a) + s_L sin(theta + a) = cos(theta + a - alpha_L)
+        rotating_row("gear_seat", e("x_g") - cl * gear_seat, "gear_seat", -1.0, p["gear_axle_stiffness_n_per_m"],
+                     p["gear_axle_damping_ns_per_m"], line_of_action_angle(cl))
     j_pb = e("x_p") - cl * housing_point(p["pinion_offset_m"], "pinion_bearing")
     spring(j_pb, p["pinion_bearing_stiffness_n_per_m"], p["pinion_bearing_damping_ns_per_m"])
     # housing on the axle, C-bracket to the bogie
     j_gb = housing_point(0.0, "gear_bearing") - gear_seat
     spring(j_gb, p["gear_bearing_stiffness_n_per_m"], p["gear_bearing_damping_ns_per_m"])
+    if rotating:
+        rotating_row("gear_bearing", j_gb, "gear_seat", -1.0, p["gear_bearing_stiffness_n_per_m"],
+                     p["gear_bearing_damping_ns_per_m"])
     j_cb = housing_point(p["c_bracket_offset_m"], "c_bracket") - e("z_c")
     spring(j_cb, p["c_bracket_housing_stiffness_n_per_m"], p["c_bracket_housing_damping_ns_per_m"])
     spring(
@@ -453,16 +488,12 @@ def build_model(config: ModelConfig, params: ModelParams | None = None) -> Drive
     )
     # axle boxes, primary and secondary suspension
     yab = p["axlebox_lateral_offset_m"]
-    spring(
-        e("z_abL") - wheelset_point(yab, "left_box"),
-        p["axlebox_bearing_stiffness_n_per_m"],
-        p["axlebox_bearing_damping_ns_per_m"],
-    )
-    spring(
-        e("z_abR") - wheelset_point(-yab, "right_box"),
-        p["axlebox_bearing_stiffness_n_per_m"],
-        p["axlebox_bearing_damping_ns_per_m"],
-    )
+    kab, cab = p["axlebox_bearing_stiffness_n_per_m"], p["axlebox_bearing_damping_ns_per_m"]
+    for conn, side, y_box, shape in (("axlebox_l", "z_abL", yab, "left_box"), ("axlebox_r", "z_abR", -yab, "right_box")):
+        j_ab = e(side) - wheelset_point(y_box, shape)
+        spring(j_ab, kab, cab)
+        if rotating:
+            rotating_row(conn, j_ab, shape, -1.0, kab, cab)
     for side in ("z_abL", "z_abR"):
         spring(e(side) - e("z_b"), p["primary_stiffness_n_per_m"], p["primary_damping_ns_per_m"])
     spring(e("z_b"), p["secondary_stiffness_n_per_m"], p["secondary_damping_ns_per_m"])
@@ -474,6 +505,15 @@ def build_model(config: ModelConfig, params: ModelParams | None = None) -> Drive
     j_cr = wheelset_point(-b, "right_wheel") - e("z_rR")
     spring(j_cl, kh)
     spring(j_cr, kh)
+    rot = None
+    if rotating:
+        rotating_row("contact_l", j_cl, "left_wheel", 1.0, kh)
+        rotating_row("contact_r", j_cr, "right_wheel", 1.0, kh)
+        rot = _rotating_wheelset(rot_rows, wmodes, [ix[f"q_{m.name}"] for m in wmodes], p)
+        for c in range(len(CONNECTIONS)):
+            pm = rot.embedded_mean(c, n)
+            K[:, :] += rot.stiffness[c] * pm
+            C[:, :] += rot.damping[c] * pm
     _tune_housing_modes(
         M, K, [ix[f"q_{m.name}"] for m in config.modes], [m.freq_hz for m in config.modes]
     )
@@ -517,4 +557,24 @@ def build_model(config: ModelConfig, params: ModelParams | None = None) -> Drive
         config,
         tuple(m.name for m in config.modes),
         tuple(m.name for m in wmodes),
+        rotating=rot,
+    )
+
+
+def _rotating_wheelset(rows: Mapping[str, tuple], wmodes: tuple, index: list[int], p: ModelParams) -> RotatingWheelset:
+    """The rotating couplings in the order of :data:`vibkit.model.rotating.CONNECTIONS`."""
+    j0, phi, alpha, k, c = zip(*(rows[name] for name in CONNECTIONS), strict=True)
+    preload, _ = static_preload(p, wmodes)
+    return RotatingWheelset(
+        np.array(index, dtype=np.int64),
+        np.array([m.phase_rad for m in wmodes]),
+        np.array([m.modal_mass_kg for m in wmodes]),
+        preload,
+        np.array(j0),
+        np.array(phi),
+        np.array(alpha),
+        np.array(k),
+        np.array(c),
+        np.array([name == "gear_bearing" for name in CONNECTIONS], dtype=np.int64),
+        np.array([m.bore_tilt for m in wmodes]),
     )

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["TERM_NAMES", "newmark_chunk"]
+__all__ = ["TERM_NAMES", "newmark_chunk", "no_rotation"]
 
 #: term codes reported when a step fails (index of the largest remainder contribution)
 TERM_NAMES = (
@@ -24,6 +24,7 @@ TERM_NAMES = (
     "torque-dependent bearing stiffness",
     "creep damping",
     "linear forcing",
+    "rotating wheelset bending modes",
 )
 
 
@@ -76,6 +77,17 @@ def newmark_chunk(
     tol,
     max_iter,
     backlash,
+    rot_i,
+    rot_m,
+    rot_c,
+    rot_J0,
+    rot_AJ0,
+    rot_phi,
+    rot_P,
+    rot_A,
+    theta,
+    omega,
+    Orot,
 ):
     """Advance the state (x, v, a) over ``U.shape[0]`` steps in place; fill outputs ``y`` and ``fint``.
 
@@ -83,6 +95,16 @@ def newmark_chunk(
     the line of action): the teeth separate, the elastic mesh force k(t) (u - e) acts only on the drive
     flank (u - e > 0) or the coast flank (u - e < -backlash), k(t) (u - e + backlash) there, and is zero
     in between; the mesh damping c u' stays on (the oil film).
+
+    Rotating wheelset modes (``rot_i`` non-empty; vibkit.model.rotating): ``rot_i`` their DOF indices,
+    ``rot_m[m] = (phase, modal mass, preload)``, ``rot_c[c] = (k, c, cos alpha, sin alpha, torque-scaled)``
+    per connection (0, 1 the contacts, whose rows `jl`, `jr` then hold only their fixed parts), ``rot_J0``
+    the fixed rows, ``rot_AJ0`` their products with A, ``rot_phi`` the mode shapes per connection,
+    ``rot_P`` the rotation averages held in K0, ``rot_A = A[:, rot_i]``, `theta` / `omega` the wheel angle
+    (rad) and speed (rad/s) per step, ``Orot`` the outputs per unit q cos(theta + a). The remainder adds, per
+    linear connection, -k f [J0 u_r + sum_m g_m u e_m] + k P q (and the same in c with the velocities), g_m
+    = phi cos(theta + a_m - alpha), u_r = sum g q; per contact g_m (F - P0) + k_H P q on the modes; the
+    spin softening m omega^2 q and the preload Q cos(theta + a). Empty arrays: the fixed frame, unchanged.
 
     Returns ``(status, step, term)``: status 0 ok, 1 non-finite state, 2 fixed point did not converge,
     3 state beyond 1 m / 1 rad (diverged); `term` indexes :data:`TERM_NAMES`.
@@ -98,8 +120,23 @@ def newmark_chunk(
     anew = np.empty(n)
     c_v = 2.0 / dt
     c_a = 4.0 / (dt * dt)
-    terms = np.zeros(6)
+    terms = np.zeros(7)
+    nrot = rot_i.shape[0]
+    ncon = rot_c.shape[0]
+    cs = np.empty(nrot)
+    sn = np.empty(nrot)
+    g = np.empty((ncon, nrot))
+    coef_j = np.empty(ncon)
+    coef_m = np.empty(nrot)
     for s in range(nsteps):
+        if nrot > 0:
+            for m in range(nrot):
+                cs[m] = np.cos(theta[s] + rot_m[m, 0])
+                sn[m] = np.sin(theta[s] + rot_m[m, 0])
+            for c in range(ncon):
+                for m in range(nrot):
+                    # cos(theta + a - alpha) = cos(theta + a) cos(alpha) + sin(theta + a) sin(alpha)
+                    g[c, m] = rot_phi[c, m] * (cs[m] * rot_c[c, 2] + sn[m] * rot_c[c, 3])
         # linear part: base = A B u + P x + Q v + R a
         for i in range(n):
             acc = 0.0
@@ -147,9 +184,20 @@ def newmark_chunk(
             for i in range(n):
                 ul += jl[i] * xi[i]
                 ur += jr[i] * xi[i]
+            # rotating modes: the contact compression's turning part (jl, jr hold the fixed rows)
+            ult = ul
+            urt = ur
+            url = 0.0
+            urr = 0.0
+            if nrot > 0:
+                for m in range(nrot):
+                    url += g[0, m] * xi[rot_i[m]]
+                    urr += g[1, m] * xi[rot_i[m]]
+                ult = ul + url
+                urt = ur + urr
             if hertz:
-                dl = delta0 + rl[s] - ul
-                dr = delta0 + rr[s] - ur
+                dl = delta0 + rl[s] - ult
+                dr = delta0 + rr[s] - urt
                 fl = (dl / g_hertz) ** 1.5 if dl > 0.0 else 0.0
                 fr = (dr / g_hertz) ** 1.5 if dr > 0.0 else 0.0
                 hl = fl - p0 + kh * ul
@@ -157,8 +205,11 @@ def newmark_chunk(
             else:
                 hl = kh * rl[s]
                 hr = kh * rr[s]
-                fl = p0 + kh * (rl[s] - ul)
-                fr = p0 + kh * (rr[s] - ur)
+                if nrot > 0:
+                    hl = kh * (rl[s] - url)
+                    hr = kh * (rr[s] - urr)
+                fl = p0 + kh * (rl[s] - ult)
+                fr = p0 + kh * (rr[s] - urt)
             # torque-dependent bearings
             hb1 = 0.0
             hb2 = 0.0
@@ -173,6 +224,50 @@ def newmark_chunk(
             hc = 0.0
             if i_creep >= 0:
                 hc = -(ccreep[s] - c0_creep) * vi[i_creep]
+            if nrot > 0:
+                # modes: contacts' turning rows, spin softening, static preload
+                for m in range(nrot):
+                    coef_m[m] = (
+                        g[0, m] * (fl - p0)
+                        + g[1, m] * (fr - p0)
+                        + rot_m[m, 1] * omega[s] * omega[s] * xi[rot_i[m]]
+                        + rot_m[m, 2] * cs[m]
+                    )
+                    for m2 in range(nrot):
+                        coef_m[m] += kh * (rot_P[0, m, m2] + rot_P[1, m, m2]) * xi[rot_i[m2]]
+                coef_j[0] = 0.0
+                coef_j[1] = 0.0
+                # linear connections: -k f (J J^T - J0 J0^T) x + k P q, and the same in c with the velocities
+                trot = 0.0
+                for c in range(2, ncon):
+                    kc = rot_c[c, 0]
+                    if tds and rot_c[c, 4] > 0.0:
+                        kc = kc * kbfac[s]
+                    cc = rot_c[c, 1]
+                    u0 = 0.0
+                    ud0 = 0.0
+                    for i in range(n):
+                        u0 += rot_J0[c, i] * xi[i]
+                        ud0 += rot_J0[c, i] * vi[i]
+                    urc = 0.0
+                    urdc = 0.0
+                    for m in range(nrot):
+                        urc += g[c, m] * xi[rot_i[m]]
+                        urdc += g[c, m] * vi[rot_i[m]]
+                    uc = u0 + urc
+                    udc = ud0 + urdc
+                    coef_j[c] = -kc * urc - cc * urdc
+                    trot += abs(coef_j[c])
+                    for m in range(nrot):
+                        pq = 0.0
+                        pv = 0.0
+                        for m2 in range(nrot):
+                            pq += rot_P[c, m, m2] * xi[rot_i[m2]]
+                            pv += rot_P[c, m, m2] * vi[rot_i[m2]]
+                        coef_m[m] += -kc * g[c, m] * uc + rot_c[c, 0] * pq - cc * g[c, m] * udc + cc * pv
+                for m in range(nrot):
+                    trot += abs(coef_m[m])
+                terms[6] = trot
             terms[0] = abs(hm)
             terms[1] = abs(hl)
             terms[2] = abs(hr)
@@ -189,6 +284,11 @@ def newmark_chunk(
                 )
                 if i_creep >= 0:
                     acc += A[i, i_creep] * hc
+                if nrot > 0:
+                    for c in range(2, ncon):
+                        acc += rot_AJ0[c, i] * coef_j[c]
+                    for m in range(nrot):
+                        acc += rot_A[i, m] * coef_m[m]
                 xnew[i] = acc
                 d = abs(acc - xi[i])
                 if d > dmax:
@@ -223,6 +323,8 @@ def newmark_chunk(
                     best = k
             if best == 0 and terms[0] == 0.0:
                 best = 5
+            if nrot > 0 and (not np.isfinite(terms[6]) or terms[6] > terms[best]):
+                best = 6
             return bad, s, best
         # accelerations and velocities
         for i in range(n):
@@ -234,11 +336,30 @@ def newmark_chunk(
             acc = 0.0
             for j in range(n):
                 acc += Oa[o, j] * a[j] + Ov[o, j] * v[j] + Ox[o, j] * x[j]
+            for m in range(nrot):
+                acc += Orot[o, m] * cs[m] * x[rot_i[m]]
             y[s, o] = acc
         fint[s, 0] = fl
         fint[s, 1] = fr
         fint[s, 2] = fm
     return 0, nsteps, 0
+
+
+def no_rotation(n: int, nout: int, nsteps: int) -> tuple[np.ndarray, ...]:
+    """The kernel's rotating-mode arguments for a model without them (the fixed frame)."""
+    return (
+        np.zeros(0, dtype=np.int64),
+        np.zeros((0, 3)),
+        np.zeros((0, 5)),
+        np.zeros((0, n)),
+        np.zeros((0, n)),
+        np.zeros((0, 0)),
+        np.zeros((0, 0, 0)),
+        np.zeros((n, 0)),
+        np.zeros(nsteps),
+        np.zeros(nsteps),
+        np.zeros((nout, 0)),
+    )
 
 
 def newmark_matrices(
@@ -263,8 +384,17 @@ def integrate_linear(
     dt: float,
     x0: np.ndarray,
     v0: np.ndarray,
+    *,
+    rotating=None,
+    theta: np.ndarray | None = None,
+    omega: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Integrate a linear system ``M x'' + C x' + K x = f(t)`` with the model's kernel (no remainder).
+
+    With `rotating` (a :class:`vibkit.model.rotating.RotatingWheelset` on these DOFs, its contacts'
+    stiffness taken as 0: only its linear connections, spin softening and preload act) and the wheel
+    angle `theta` / speed `omega` (rad, rad/s, shape (nsteps,)), the system is ``M x'' + (C + ΔC(t)) x'
+    + (K + ΔK(t)) x = f(t) + Q(t)``, iterated at each step.
 
     Parameters
     ----------
@@ -287,6 +417,9 @@ def integrate_linear(
     x = np.array(x0, dtype=np.float64)
     v = np.array(v0, dtype=np.float64)
     a = np.linalg.solve(M, -C @ v - K @ x)  # f(t0) = 0 assumed by the caller's convention
+    if rotating is not None:  # theta, omega at the end of each step: the start is one step before the first
+        th0 = float(theta[0] - omega[0] * dt)
+        a = np.linalg.solve(M, -C @ v - K @ x + rotating.linear_remainder(x, v, th0, float(omega[0])))
     eye = np.eye(n)
     zeros_n = np.zeros(n)
     nsteps = f.shape[0]
@@ -341,10 +474,16 @@ def integrate_linear(
         Ox,
         out,
         fint,
-        False,
+        rotating is not None,
         1e-12,
-        1,
+        50 if rotating is not None else 1,
         -1.0,
+        *(
+            no_rotation(n, Oa.shape[0], nsteps)
+            if rotating is None
+            else (*rotating.kernel_arrays(A), np.ascontiguousarray(theta, dtype=np.float64),
+                  np.ascontiguousarray(omega, dtype=np.float64), np.zeros((Oa.shape[0], rotating.n_modes)))
+        ),
     )
     if status != 0:
         raise FloatingPointError(

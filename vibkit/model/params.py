@@ -278,6 +278,14 @@ MODEL_KEYS: dict[str, tuple[Any, str, str]] = {
         "any",
         "wheelset bending modes (structure.wheelset_flexible); default seed 000",
     ),
+    "wheelset_frame": (
+        "fixed",
+        "any",
+        "frame of the wheelset bending modes (structure.wheelset_flexible only): 'fixed' (vertical modes "
+        "in the track frame) or 'rotating' (one plane per mode, carried in the wheelset's rotating body "
+        "frame at the mode's phase_rad: the static loads bend it once per revolution, the couplings "
+        "through it vary at 2 x the wheel rate)",
+    ),
     # integration
     "internal_rate_hz": (
         None,
@@ -299,6 +307,7 @@ _WS_KEYS = (
     "left_box",
     "right_box",
     "bore_tilt",
+    "phase_rad",
 )
 _SENSOR_KEYS = ("body", "position_m", "direction", "height_m")
 SENSOR_BODIES = ("housing", "axlebox", "wheelset", "bogie", "bracket", "rail")
@@ -332,6 +341,8 @@ class WheelsetMode:
     left_box: float
     right_box: float
     bore_tilt: float = 0.0  # wheel-side minus motor-side housing bearing displacement per unit q
+    phase_rad: float = 0.0  # [model] wheelset_frame = "rotating": angle of the mode's plane from the
+    # vertical at wheel angle 0 (the plane turns with the wheel)
 
 
 # seed 000 FE: 338, 381, 591 Hz; shapes: symmetric / antisymmetric / 2nd symmetric. bore_tilt: the
@@ -393,7 +404,7 @@ def model_params(config: ModelConfig) -> ModelParams:
             raise ConfigError(f"[model] unknown key {key!r}{nearest(key, MODEL_KEYS)}")
     for key, (default, rule, _) in MODEL_KEYS.items():
         value = raw.get(key, default)
-        if key in ("stress_coefficients", "sensors", "wheelset_modes", "tread"):
+        if key in ("stress_coefficients", "sensors", "wheelset_modes", "tread", "wheelset_frame"):
             values[key] = value
             continue
         if value is None:
@@ -407,6 +418,11 @@ def model_params(config: ModelConfig) -> ModelParams:
     if values["tread"] not in ("conical", "worn"):
         raise ConfigError(
             f"[model] tread={values['tread']!r} must be 'conical' or 'worn'{nearest(str(values['tread']), ('conical', 'worn'))}"
+        )
+    if values["wheelset_frame"] not in ("fixed", "rotating"):
+        raise ConfigError(
+            f"[model] wheelset_frame={values['wheelset_frame']!r} must be 'fixed' or 'rotating'"
+            f"{nearest(str(values['wheelset_frame']), ('fixed', 'rotating'))}"
         )
     # stress coefficients per mode name
     sc = values["stress_coefficients"]
@@ -501,6 +517,7 @@ def model_params(config: ModelConfig) -> ModelParams:
                             ("left_box", 0.0),
                             ("right_box", 0.0),
                             ("bore_tilt", 0.0),
+                            ("phase_rad", 0.0),
                         )
                     ),
                 )

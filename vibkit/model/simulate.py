@@ -29,7 +29,7 @@ from .components import (
     excitation_series,
     motor_torque_from_speed,
 )
-from .integrator import TERM_NAMES, newmark_chunk, newmark_matrices
+from .integrator import TERM_NAMES, newmark_chunk, newmark_matrices, no_rotation
 from .params import ModelParams, model_params, torque_stiffness_factor
 from .profiles import OperatingProfile
 
@@ -181,8 +181,13 @@ def _remainder(
     c0: float,
     i_creep: int,
     separate: bool = True,
+    theta: float = 0.0,
+    omega: float = 0.0,
 ) -> NDArray[np.float64]:
-    """Python mirror of the kernel's remainder force h(x, v, t_s) (consistent initial accelerations)."""
+    """Python mirror of the kernel's remainder force h(x, v, t_s) (consistent initial accelerations).
+
+    `theta`, `omega`: wheel angle (rad) and speed (rad/s) at step `s` (rotating wheelset modes only).
+    """
     q = model.quantities
     um = model.w_mesh @ x
     h = model.w_mesh * (-(ex.kmesh[s] - q["mesh_stiffness_n_per_m"]) * um + ex.kmesh[s] * ex.te[s])
@@ -197,7 +202,14 @@ def _remainder(
         q["hertz_constant_m_per_n23"],
         q["static_compression_m"],
     )
-    for j, r in ((model.j_contact_l, ex.rl[s]), (model.j_contact_r, ex.rr[s])):
+    rot = model.rotating
+    for c, (j, r) in enumerate(((model.j_contact_l, ex.rl[s]), (model.j_contact_r, ex.rr[s]))):
+        if rot is not None:  # the full row turns: J(t) (F - P0) + k_H (J0 J0^T + P_c) x (K0's part added back)
+            jt = rot.rows_at(theta)[c]
+            u = jt @ x
+            f = ((d0 + r - u) / g) ** 1.5 if hertz and d0 + r - u > 0 else (0.0 if hertz else p0 + kh * (r - u))
+            h = h + jt * (f - p0) + kh * (j * (j @ x) + rot.embedded_mean(c, x.size) @ x)
+            continue
         u = j @ x
         if hertz:
             d = d0 + r - u
@@ -213,6 +225,8 @@ def _remainder(
             model.j_gear_bearing @ x
         )
     h[i_creep] -= (ex.ccreep[s] - c0) * v[i_creep]
+    if rot is not None:
+        h = h + rot.linear_remainder(x, v, theta, omega, float(ex.kbfac[s]) if tds else 1.0)
     return h
 
 
@@ -299,8 +313,12 @@ def run_model(
     Ox = np.zeros((len(names), n))
     for k, s in enumerate(sensors):
         Oa[k], Ox[k] = model.sensor_rows(s)
+    rot = model.rotating
+    Orot = np.zeros((len(names), 0 if rot is None else rot.n_modes))
     for k, name in enumerate(stress, start=len(sensors)):
         Ox[k] = model.stress_row(name)
+        if rot is not None:
+            Orot[k] = model.stress_row_rotating(name)
     # torque along the profile (from the motor characteristic when the profile has none)
     prof_torque = (
         profile.torque_nm
@@ -343,6 +361,7 @@ def run_model(
             model.j_gear_bearing,
         )
     )
+    rot_args = None if rot is None else rot.kernel_arrays(A)
     q = model.quantities
     hertz = exc.contact == "hertz"
     tds = cfg.structure.torque_dependent_stiffness
@@ -366,8 +385,13 @@ def run_model(
         ex = excitation_series(model, tt, revs, fw, tq, track, slip_phase)
         revs_all[c_start : c_start + c_n] = revs
         torque_all[c_start : c_start + c_n] = tq
+        theta = 2 * np.pi * revs
+        omega = 2 * np.pi * fw
         if x is None:
-            x, v, a = _initial_state(model, ex, C, hertz, tds, c0, i_creep)
+            x, v, a = _initial_state(model, ex, C, hertz, tds, c0, i_creep, float(theta[0]), float(omega[0]))
+        rot_chunk = (
+            no_rotation(n, len(names), c_n) if rot_args is None else (*rot_args, theta, omega, Orot)
+        )
         status, step, term = newmark_chunk(
             A,
             P,
@@ -416,6 +440,7 @@ def run_model(
             1e-10,
             50,
             backlash,
+            *rot_chunk,
         )
         if status != 0:
             k = c_start + step
@@ -543,14 +568,30 @@ def _initial_state(
     tds: bool,
     c0: float,
     i_creep: int,
+    theta: float = 0.0,
+    omega: float = 0.0,
 ) -> tuple[NDArray, NDArray, NDArray]:
-    """Static equilibrium under the first step's mean loads and the consistent acceleration."""
+    """Static equilibrium under the first step's mean loads and the consistent acceleration.
+
+    Rotating wheelset modes: the quasi-static state at wheel angle `theta` under the stiffness of that angle
+    and the preload, with the velocity of the quasi-static solution turning at `omega` (rad/s).
+    """
     f0 = model.B @ np.array([ex.torque[0], -ex.torque[0] * model.config.drivetrain.ratio, 0.0])
     v0 = np.zeros(model.ndof)
-    # quasi-static response to the first step's contact irregularity and transmission error too
-    f0 = f0 + _remainder(model, np.zeros(model.ndof), v0, ex, 0, False, False, c0, i_creep, separate=False)
-    x0 = np.linalg.lstsq(model.K, f0, rcond=None)[0]
-    h0 = _remainder(model, x0, v0, ex, 0, hertz, tds, c0, i_creep)
+    rot = model.rotating
+
+    def static(th: float) -> NDArray[np.float64]:
+        # quasi-static response to the first step's contact irregularity and transmission error too
+        f = f0 + _remainder(model, np.zeros(model.ndof), v0, ex, 0, False, False, c0, i_creep, separate=False,
+                            theta=th, omega=omega)
+        k = model.K if rot is None else model.K + rot.stiffness_at(th, omega)
+        return np.linalg.lstsq(k, f, rcond=None)[0]
+
+    x0 = static(theta)
+    if rot is not None:
+        eps = 1e-4
+        v0 = omega * (static(theta + eps) - static(theta - eps)) / (2 * eps)
+    h0 = _remainder(model, x0, v0, ex, 0, hertz, tds, c0, i_creep, theta=theta, omega=omega)
     a0 = np.linalg.solve(model.M, model.B @ ex.U[0] + h0 - model.K @ x0 - C @ v0)
     return x0, v0, a0
 
