@@ -102,7 +102,8 @@ def ivp_window(cfg, prof, t0: float, t1: float, fs_int: float, seed: int):
             track,
             2 * np.pi * np.interp(tt, prof.t, slip_cum),
         )
-        h = _remainder(m, x, v, ex, 0, hertz, tds, c0, ic)
+        h = _remainder(m, x, v, ex, 0, hertz, tds, c0, ic, theta=2 * np.pi * float(prof.wheel_revs_at(tt)[0]),
+                       omega=2 * np.pi * float(prof.wheel_hz_at(tt)[0]))
         a = Minv @ (m.B @ ex.U[0] + h - C @ v - m.K @ x)
         return np.concatenate([v, a])
 
@@ -118,7 +119,8 @@ def ivp_window(cfg, prof, t0: float, t1: float, fs_int: float, seed: int):
         track,
         2 * np.pi * np.interp(first, prof.t, slip_cum),
     )
-    xs, vs, _ = _initial_state(m, ex0, C, hertz, tds, c0, ic)
+    xs, vs, _ = _initial_state(m, ex0, C, hertz, tds, c0, ic, 2 * np.pi * float(prof.wheel_revs_at(first)[0]),
+                               2 * np.pi * float(prof.wheel_hz_at(first)[0]))
     sensor = m.sensor_rows(sensor_for("GB_Z", p))[0]
     tic = time.perf_counter()
     sol = solve_ivp(
@@ -144,8 +146,13 @@ def main() -> None:
     ap.add_argument(
         "--ivp-window", type=float, default=0.05, help="solve_ivp window (s), scaled to --duration"
     )
+    ap.add_argument(
+        "--wheelset-frame", choices=("fixed", "rotating"), default="fixed",
+        help="[model] wheelset_frame of the flexible wheelset (default fixed)",
+    )
     args = ap.parse_args()
     cfg = all_terms_config()
+    cfg = cfg.replace(model={**cfg.model, "wheelset_frame": args.wheelset_frame})
     prof = OperatingProfile.synthetic(duration_s=args.duration, v_max_kmh=300.0)
     simulate(
         cfg, OperatingProfile.synthetic(duration_s=0.2, kind="constant"), fs_out=args.fs
@@ -183,6 +190,7 @@ def main() -> None:
         "ratio_ivp_over_vibkit": round(t_ivp_full / t_vibkit, 1),
         "rel_rms_difference_gb_z": round(diff, 4),
         "terms": rec.metadata["model_terms"],
+        "wheelset_frame": args.wheelset_frame,
     }
     print(
         f"vibkit simulate, {args.duration:g} s at {args.fs:g} Hz out ({fs_int:g} Hz internal), all terms: "

@@ -156,7 +156,8 @@ def active_terms(model: DrivetrainModel) -> tuple[Term, ...]:
                 "modes": [
                     {"name": m.name, "freq_hz": m.freq_hz, "damping_ratio": m.damping_ratio}
                     for m in p.wheelset_modes
-                ]
+                ],
+                "frame": p["wheelset_frame"],
             },
         ),
         Term(
