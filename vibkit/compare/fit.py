@@ -391,8 +391,14 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
     n_sims = 0
     mode = None
     rejected = ""
+    from .crossing import is_crossing
+
+    shape_of = fit_mode_shape
+    if is_crossing(comp):  # docs 3d: fn and zeta where the crossing says (speed bins average a crossing away)
+        def shape_of(c: MismatchComponent, *_: object) -> tuple[float, float]:
+            return float(c.frequency_hz), float(getattr(c, "damping_ratio", 0.0) or c.width_hz / (2 * c.frequency_hz))
     if ph == "structural_mode":
-        mode = fit_mode_shape(comp, before)
+        mode = shape_of(comp, before)
         if mode[1] >= 0.9 * ZETA_MAX:
             raise ParameterError(f"the excess at {comp.frequency_hz:.1f} Hz fits no resonance (damping ratio "
                                  f"{mode[1]:.2f} at the fit's bound {ZETA_MAX})")
@@ -418,7 +424,7 @@ def fit_candidate(cand: Candidate, config: ModelConfig, recordings: Sequence[Any
                 best = (cfg1, par1, cmp1, mis1b)
             ratios = component_ratio(comp, before, cmp1)
         # the added mode couples with the drivetrain: correct frequency and damping by what it added in the trial
-        fn_sim, z_sim = fit_mode_shape(comp, before, cmp1)
+        fn_sim, z_sim = shape_of(comp, before, cmp1)
         if abs(fn_sim / mode[0] - 1.0) <= 0.1 and 0.002 < z_sim < ZETA_MAX:
             fn2 = mode[0] * mode[0] / fn_sim
             z2 = float(np.clip(mode[1] * mode[1] / z_sim, 0.002, ZETA_MAX))
