@@ -361,7 +361,7 @@ ROWS: tuple[Row, ...] = (
     Row("s000_polygon_mean", "000", "3.1, Fig. 14", "mean abs. stress, polygon 0.08 mm / 0.01 mm", 2.5, "-", "ratio",
         S000 + ", no torque, no mesh", s000_polygon_mean),
     Row("s000_flexible", "000", "3.3, Fig. 17", "peak abs. stress, flexible / rigid wheelset (367 / 114 kPa)",
-        367194 / 114489, "-", "ratio", S000 + ", 800 N m, mesh 1-2, wheelset_flexible on/off", s000_flexible),
+        367194 / 114489, "-", "ratio", S000 + ", 800 N m, mesh 1-2, wheelset_flexible on/off (modes in the rotating frame)", s000_flexible),
     Row("s000_gearing_range", "000", "3.2, Fig. 15", "stress range with gearing (-80..100 kPa)", 180.0, "kPa", "ratio",
         S000 + ", 800 N m, mesh 1-2", s000_gearing_range),
     Row("s000_line_rms", "000", "2.3, Fig. 7", "line test GB_Z RMS at 300 km/h", 63.6, "m/s^2", "ratio",
