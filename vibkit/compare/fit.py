@@ -124,7 +124,13 @@ def apply_term(config: ModelConfig, cand: Candidate, value: float | None = None,
         return cfg, {"contact": "hertz", "polygon_order": n0,
                      "polygon_amplitude_mm": round(amps[ex.polygon_orders.index(n0)], 5)}
     if ph == "wheelset_flexibility":
-        return config.with_structure(wheelset_flexible=True), {"wheelset_flexible": True, "near_hz": p.get("near_hz")}
+        cfg = config.with_structure(wheelset_flexible=True)
+        out_w: dict[str, Any] = {"wheelset_flexible": True, "near_hz": p.get("near_hz")}
+        if p.get("wheelset_frame"):  # the bending modes turning with the wheel (docs/model.md): the even sidebands
+            cfg = cfg.replace(model={**dict(cfg.model), "wheelset_frame": str(p["wheelset_frame"])})
+            out_w = {"wheelset_flexible": True, "wheelset_frame": str(p["wheelset_frame"]),
+                     "sidebands": list(p.get("sidebands") or ())}
+        return cfg, out_w
     if ph == "torque_dependent_stiffness":
         cfg = config.with_structure(torque_dependent_stiffness=True)
         out: dict[str, Any] = {"torque_dependent_stiffness": True, "peaks_hz": p.get("peaks_hz")}

@@ -210,6 +210,25 @@ def _order_candidates(comp: MismatchComponent, config: ModelConfig, comparisons:
                 d = abs(o - (base + sgn * n * e_order))
                 if d <= tol and (ripple_hit is None or d < ripple_hit[0]):
                     ripple_hit = (d, n, label, sgn)
+    even = _even_wheel_sidebands(o, tol, z_teeth, context, scale)
+    if even is not None and (ripple_hit is None or even[0] <= ripple_hit[0]):
+        _, hh, k, family = even
+        st = config.structure
+        if st.wheelset_flexible and str(config.model.get("wheelset_frame", "fixed")) == "rotating":
+            return []  # the model turns its wheelset's bending with the wheel already: a level mismatch
+        add("wheelset_flexibility", {"wheelset_flexible": True, "wheelset_frame": "rotating", "harmonic": hh,
+                                     "sidebands": family},
+            f"order {o:.2f} = {hh} x mesh {hh * z_teeth} {'+' if k > 0 else '-'} {abs(k)} x the wheel rate; the mesh's "
+            f"sidebands the model lacks at the wheel rate are at {', '.join(f'{x:+d}' for x in family)}, even multiples "
+            "only: the mesh is modulated twice per revolution, which the wheelset's bending turning with the wheel does "
+            "(its sag under the static loads, seen through cos^2 of the wheel angle; seed 000 3.3: 2f1, 4f1, 6f1 and "
+            "sidebands at the mesh and polygon bands), while a gear eccentricity modulates once per revolution and "
+            "makes +-1 first")
+        if best is not None and best[2] == "gear" and not any(e.shaft == "gear" for e in ex.eccentricity):
+            add("gear_eccentricity", {"shaft": "gear", "harmonic": hh, "sideband": k},
+                f"order {o:.2f} = {hh} x mesh {hh * z_teeth} {'+' if k > 0 else '-'} {abs(k)} x the gear rate, the "
+                "alternative (its fit cannot make the even sidebands without the odd ones)")
+        return out
     if best is not None and (ripple_hit is None or best[0] <= ripple_hit[0]):
         _, hh, shaft, s, k = best
         modelled = any(e.shaft == shaft for e in ex.eccentricity)
@@ -282,6 +301,36 @@ def _order_candidates(comp: MismatchComponent, config: ModelConfig, comparisons:
                 f"(not an integer polygon order, not a mesh sideband)")
             return out
     return out
+
+
+EVEN_SIDEBANDS = (2, 4, 6)  # wheel-rate sidebands of a mesh harmonic that a twice-per-revolution modulation makes
+
+
+def _even_wheel_sidebands(o: float, tol: float, z_teeth: int, context: Sequence[MismatchComponent],
+                          scale: float) -> tuple[float, int, int, list[int]] | None:
+    """(distance, harmonic, k, family) when order `o` is a mesh harmonic +- an even multiple of the wheel rate and
+    the located order lines the model lacks at that harmonic's wheel-rate sidebands are all even (the gear sits on
+    the wheel axle: its rate is the wheel's); None otherwise (no such sideband, or an odd one is there too)."""
+    hit = None
+    for hh in range(1, 5):
+        for k in EVEN_SIDEBANDS:
+            for sgn in (1, -1):
+                d = abs(o - (hh * z_teeth + sgn * k))
+                if d <= tol and (hit is None or d < hit[0]):
+                    hit = (d, hh, sgn * k)
+    if hit is None:
+        return None
+    _, hh, k = hit
+    found: set[int] = {k}
+    for m in context or ():
+        if m.kind != "order" or m.sign != "excess":
+            continue
+        kk = m.order / scale - hh * z_teeth
+        if abs(kk - round(kk)) <= tol and 1 <= abs(round(kk)) <= max(EVEN_SIDEBANDS):
+            found.add(int(round(kk)))
+    if any(x % 2 for x in found):
+        return None  # an odd sideband is there too: a once-per-revolution modulation (eccentricity) explains both
+    return hit[0], hh, k, sorted(found, key=lambda x: (abs(x), x))
 
 
 def _resolution_orders(comparisons: Sequence[Comparison], fw: float) -> float:
