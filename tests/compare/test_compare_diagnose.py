@@ -236,3 +236,19 @@ def test_a_mode_whose_half_power_band_leaves_the_fitted_window_is_no_resonance(b
     assert "runs out of the 44.0-66.0 Hz" in why
     # one cell in from the edge: a band reaching the last cell is not seen to fall
     assert resonance_observed(line, [cmp], 55.0, (11.0 - 0.5 * df) / 55.0) != ""
+
+
+def test_a_candidate_whose_simulation_diverges_fails_and_the_diagnosis_goes_on(base_config) -> None:
+    from vibkit.model.simulate import SimulationError
+
+    truth = base_config.with_excitations(polygon_orders=(12, 20), polygon_amplitudes_mm=(0.01, 0.015))
+    rec = toy_recording(truth)
+
+    def diverging(cfg, r):
+        if 20 in cfg.excitations.polygon_orders:
+            raise SimulationError("simulation unstable at step 1 (t=0.000050 s, internal rate 20000 Hz): test")
+        return toy_simulate(cfg, r)
+
+    res = diagnose(rec, base_config, simulator=diverging, speeds=[speed_of_rec(rec, base_config)], max_terms=1)
+    assert not any(20 in f.parameters.get("orders", ()) for f in res.findings)
+    assert res.unexplained  # the polygon line is still reported as left unexplained

@@ -30,6 +30,7 @@ from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Recording
 from . import crossing
+from ..model.simulate import SimulationError
 from .acceptance import Verdict, judge, local_misfit
 from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate
@@ -243,7 +244,8 @@ def diagnose(recordings: Recording | Sequence[Recording], config: ModelConfig, *
                     break
                 try:
                     res = fit_candidate(cand, cfg, recs, cur, run)
-                except ParameterError as exc:  # e.g. the model refuses a parameter: the candidate fails
+                except (ParameterError, SimulationError) as exc:  # the model refuses a parameter or the term's
+                    # simulation diverges (a rotating wheelset's fitted modal mass): the candidate fails, the rest go on
                     log.info("candidate %s failed: %s", cand.physics, exc)
                     continue
                 n_sims += res.n_simulations

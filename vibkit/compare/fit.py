@@ -33,6 +33,7 @@ from .acceptance import delta_bic, n_parameters
 from .mismatch import HUMP_MAX_MODEL_OVER_DB, MismatchComponent
 from .naming import Candidate, known_mode_at
 from .overlay import Comparison
+from ..model.simulate import SimulationError
 from .terms import (
     DEFAULT_POLYGON_MM,
     SEED002_RIPPLE,
@@ -649,18 +650,27 @@ def _fit_wheelset(cand: Candidate, config: ModelConfig, before: Sequence[Compari
         return cfg, {**par1, "modes_hz": [x["freq_hz"] for x in ms], "damping_ratios": [x["damping_ratio"] for x in ms],
                      "modal_masses_kg": [round(x["modal_mass_kg"], 1) for x in ms]}
 
+    def trial(cfg: ModelConfig) -> tuple[tuple[Comparison, ...], float, int]:
+        # a stage whose simulation diverges (e.g. the bending modes turning with the wheel at a small fitted modal
+        # mass) is skipped: the stages before it stand
+        try:
+            return run(cfg)
+        except SimulationError as exc:
+            log.info("wheelset stage skipped: %s", exc)
+            return (), math.inf, len(before)
+
     cfg2, par2 = with_modes(fitted)
-    cmp2, mis2, n = run(cfg2)
+    cmp2, mis2, n = trial(cfg2)
     n_sims += n
     if mis2 <= best[3]:
         best = (cfg2, par2, cmp2, mis2)
     scaled = []
     for m in fitted:
-        ratios = component_ratio(_at(comp_all, m["freq_hz"]), before, cmp2)
+        ratios = component_ratio(_at(comp_all, m["freq_hz"]), before, cmp2) if cmp2 else {}
         r = float(np.median(list(ratios.values()))) if ratios else 1.0
         scaled.append({**m, "modal_mass_kg": float(m["modal_mass_kg"]) / math.sqrt(min(max(r, 1e-4), 1e4))})
     cfg3, par3 = with_modes(scaled)
-    cmp3, mis3, n = run(cfg3)
+    cmp3, mis3, n = trial(cfg3)
     n_sims += n
     if mis3 <= best[3]:
         best = (cfg3, par3, cmp3, mis3)
@@ -672,7 +682,7 @@ def _fit_wheelset(cand: Candidate, config: ModelConfig, before: Sequence[Compari
     for box_scale in BOX_SCALES:
         ms = [{**m, **{k: float(m[k]) * box_scale for k in ("left_box", "right_box") if k in m}} for m in base]
         cfg4, par4 = with_modes(ms)
-        cmp4, mis4, n = run(cfg4)
+        cmp4, mis4, n = trial(cfg4)
         n_sims += n
         if mis4 < best[3]:
             best = (cfg4, {**par4, "box_scale": box_scale}, cmp4, mis4)
