@@ -330,6 +330,20 @@ def process_recording(path: str | Path, out_dir: str | Path | None, stem: str, a
                       options: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Run `analyses` on one recording and write its results; the summary row (never raises for bad input).
 
+    One thread per recording (:func:`vibkit.dsp.threads.limit_threads`): the batch runs recordings side by side,
+    one per worker thread, so an analysis that would use every core would oversubscribe them.
+    """
+    from .dsp.threads import limit_threads
+
+    with limit_threads(1):
+        return _process_recording(path, out_dir, stem, analyses, config, config_fingerprint, options)
+
+
+def _process_recording(path: str | Path, out_dir: str | Path | None, stem: str, analyses: Sequence[str],
+                       config: _ConfigSpec, config_fingerprint: str,
+                       options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Run `analyses` on one recording and write its results; the summary row (never raises for bad input).
+
     A recording whose ``_done.json`` holds the same sha256, config and analyses is not analysed again:
     its row is read back with ``skipped = True``.
     """

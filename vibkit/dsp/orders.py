@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +37,8 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+
+from .threads import max_threads
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError, nearest
@@ -204,7 +205,7 @@ def _resample_segment(coef: NDArray[np.float64], t_first: float, fs_eff: float, 
         vals[c0:c1] = fir_decimate(v, h, mc, 2 * d // mc, c1 - c0)
 
     starts = range(0, n_out, _CHUNK // m)
-    threads = min(4, os.cpu_count() or 1, len(starts))
+    threads = min(4, max_threads(), len(starts))
     if threads > 1:
         with ThreadPoolExecutor(threads) as pool:
             list(pool.map(chunk, starts))  # list(): a chunk's exception is raised here
@@ -476,7 +477,7 @@ def _rfft_bins(x: NDArray[np.float64], n_out: int) -> NDArray[np.complex128]:
     With ``L = N1 N2`` and x read as N1 rows of N2: real transforms down the columns, the twiddle
     factors, complex transforms along the rows, of which only ``N1 / 2 + 1`` are needed (the rest
     are their conjugates, the input being real), and the kept bins gathered in order. Each stage is
-    a batch of short transforms that stays in cache and runs on every core (``workers=-1``): an
+    a batch of short transforms that stays in cache and runs on every core (``threads.max_threads()``): an
     hour's 2e7-point block took 0.9 s as one rfft, 0.45 s this way on one core and 0.3 s on two; the
     same bins to 1e-15 of the largest."""
     from scipy import fft
@@ -487,9 +488,9 @@ def _rfft_bins(x: NDArray[np.float64], n_out: int) -> NDArray[np.complex128]:
     n1 = _fourstep_split(L) if L > _FAST_FFT_ABOVE else None
     if n1 is None or L // n1 < 64:
         return fft.rfft(x)[:n_out]
-    A = fft.rfft(x.reshape(n1, L // n1), axis=0, workers=-1)
+    A = fft.rfft(x.reshape(n1, L // n1), axis=0, workers=max_threads())
     fourstep_twiddle(A, L)
-    C = fft.fft(A, axis=1, workers=-1, overwrite_x=True)
+    C = fft.fft(A, axis=1, workers=max_threads(), overwrite_x=True)
     del A
     return fourstep_bins(C, n1, n_out)
 
