@@ -62,6 +62,7 @@ def test_a_model_that_fits_is_left_alone(case) -> None:
     assert cal.config is start and cal.changes == () and cal.misfit == mis0
 
 
+@pytest.mark.slow  # a full diagnosis and its config reloaded and rerun: 24 s on one core
 def test_diagnose_reports_the_refit_and_its_config_reproduces_it(case) -> None:
     start, rec, sp, _run = case
     res = diagnose(rec, start, simulator=toy_simulate, speeds=[sp])

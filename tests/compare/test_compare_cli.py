@@ -68,6 +68,7 @@ def test_missing_response_channel_exits_2_with_one_line(polygon_case, tmp_path, 
     assert len(err) == 1 and "[channels] response names channel 'GB_X', which the recording lacks" in err[0]
 
 
+@pytest.mark.slow  # two full diagnoses through the CLI: 35 s on one core (the suite stays under 5 min)
 def test_diagnose_json_reports_the_level_refit_and_it_can_be_switched_off(polygon_case, capsys) -> None:
     rec, cfg = polygon_case
     assert main(["diagnose", str(rec), "--config", str(cfg), "--json"]) == 0
