@@ -10,8 +10,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage, special, stats
-
+from scipy import ndimage
 
 
 def frame_spectra(x: NDArray, fs: float, nperseg: int, hop: int) -> tuple[NDArray[np.complex64], NDArray[np.float64]]:

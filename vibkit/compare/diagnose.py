@@ -28,9 +28,9 @@ import numpy as np
 from ..config import ModelConfig, dumps_config
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
+from ..model.simulate import SimulationError
 from ..recording import Recording
 from . import crossing
-from ..model.simulate import SimulationError
 from .acceptance import Verdict, judge, local_misfit
 from .calibrate import Calibration, calibrate
 from .fit import FitResult, fit_candidate

@@ -29,11 +29,11 @@ from scipy import optimize
 
 from ..config import Eccentricity, ModelConfig, ModeSpec
 from ..errors import ParameterError
+from ..model.simulate import SimulationError
 from .acceptance import delta_bic, n_parameters
 from .mismatch import HUMP_MAX_MODEL_OVER_DB, MismatchComponent
 from .naming import Candidate, known_mode_at
 from .overlay import Comparison
-from ..model.simulate import SimulationError
 from .terms import (
     DEFAULT_POLYGON_MM,
     SEED002_RIPPLE,

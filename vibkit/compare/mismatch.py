@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal as _signal
 
-from ..errors import ParameterError
 from ..dsp import floor as FL
+from ..errors import ParameterError
 from . import _kernels as K
 from .overlay import ChannelComparison, Comparison
 

@@ -327,7 +327,7 @@ def _even_wheel_sidebands(o: float, tol: float, z_teeth: int, context: Sequence[
             continue
         kk = m.order / scale - hh * z_teeth
         if abs(kk - round(kk)) <= tol and 1 <= abs(round(kk)) <= max(EVEN_SIDEBANDS):
-            found.add(int(round(kk)))
+            found.add(round(kk))
     if any(x % 2 for x in found):
         return None  # an odd sideband is there too: a once-per-revolution modulation (eccentricity) explains both
     return hit[0], hh, k, sorted(found, key=lambda x: (abs(x), x))

@@ -32,10 +32,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import ModelConfig
+from ..dsp import floor as FL
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Channel, Recording
-from ..dsp import floor as FL
 from . import _kernels as K
 
 if TYPE_CHECKING:  # pragma: no cover

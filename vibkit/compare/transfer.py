@@ -82,7 +82,7 @@ def estimate_transfer(rec: Recording, config: ModelConfig, *, speed: SpeedRefere
         shorter than two frames; a channel whose model is line-dominated at every frequency.
     """
     from ..model.transfer import rail_only
-    from .overlay import frame_len, _frame_speeds, response_channels, simulate_like, speed_of
+    from .overlay import _frame_speeds, frame_len, response_channels, simulate_like, speed_of
 
     src = rec.source_name or "reference recording"
     if not config.excitations.rail_irregularity:

@@ -42,8 +42,8 @@ from scipy import optimize, special
 
 from .. import units
 from ..config import SEED_DRIVETRAIN, Drivetrain
-from ..dsp.orders import angle_resample
 from ..dsp import floor as sig
+from ..dsp.orders import angle_resample
 from ..dsp.speed import SpeedReference
 from ..errors import ParameterError
 from ..recording import Channel

@@ -37,14 +37,13 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-
-from .threads import max_threads
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError, nearest
 from ..recording import Channel
 from .speed import SpeedReference
 from .stft import Window, stft, window_array
+from .threads import max_threads
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
