@@ -51,3 +51,19 @@ def test_a_batch_runs_each_recording_on_one_thread(monkeypatch) -> None:
     monkeypatch.setattr(B, "_process_recording", lambda *a, **k: seen.append(max_threads()) or {"status": "ok"})
     assert B.process_recording("x.mcap", None, "x", ["info"], None, "fp") == {"status": "ok"}
     assert seen == [1] and max_threads() >= 1
+
+
+def test_a_limit_holds_for_its_own_thread_only() -> None:
+    import threading
+
+    seen = {}
+
+    def other() -> None:
+        seen["other"] = max_threads()
+
+    with limit_threads(1):
+        th = threading.Thread(target=other)
+        th.start()
+        th.join()
+        assert max_threads() == 1
+    assert seen["other"] == max_threads()  # the other thread kept the default

@@ -10,19 +10,21 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 from collections.abc import Iterator
 
 from ..errors import ParameterError
 
 __all__ = ["limit_threads", "max_threads"]
 
-_LIMIT: int | None = None
+_LOCAL = threading.local()  # per calling thread: a dask worker runs several recordings side by side in threads
 
 
 def max_threads() -> int:
     """Threads an analysis may use now: the innermost ``limit_threads``, else ``VIBKIT_THREADS``, else the cores."""
-    if _LIMIT is not None:
-        return _LIMIT
+    limit = getattr(_LOCAL, "limit", None)
+    if limit is not None:
+        return int(limit)
     env = os.environ.get("VIBKIT_THREADS", "").strip()
     if env:
         try:
@@ -37,12 +39,13 @@ def max_threads() -> int:
 
 @contextlib.contextmanager
 def limit_threads(n: int) -> Iterator[None]:
-    """Within the block, analyses use at most `n` threads (process-wide: every thread of the process sees it)."""
-    global _LIMIT
+    """Within the block, analyses called from this thread use at most `n` threads (an inner block never raises
+    an outer limit; other threads keep their own)."""
     if int(n) < 1:
         raise ParameterError(f"limit_threads({n!r}): must be >= 1")
-    old, _LIMIT = _LIMIT, int(n) if _LIMIT is None else min(_LIMIT, int(n))
+    old = getattr(_LOCAL, "limit", None)
+    _LOCAL.limit = int(n) if old is None else min(old, int(n))
     try:
         yield
     finally:
-        _LIMIT = old
+        _LOCAL.limit = old
