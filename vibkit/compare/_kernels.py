@@ -198,3 +198,10 @@ def usable_top_hz(values: NDArray, fs: float, nperseg: int, *, drop_db: float = 
     # the lowest frequency from which every bin up to the top stays below
     tail = np.flip(np.cumprod(np.flip(below[idx]).astype(np.int64))).astype(bool)
     return float(f[idx][int(np.argmax(tail))]) if tail.any() else top
+
+
+def sdof_power(f: NDArray, fn: float, zeta: float) -> NDArray[np.float64]:
+    """``|H|^2 = 1 / ((1 - r^2)^2 + (2 zeta r)^2)``, ``r = f / fn``: the power response of a single-degree-of-freedom
+    resonance (1 at low frequency, ``1 / (2 zeta)^2`` at fn), the one resonance shape the fits and detectors use."""
+    r = np.asarray(f, dtype=np.float64) / fn
+    return 1.0 / ((1 - r * r) ** 2 + (2 * zeta * r) ** 2)

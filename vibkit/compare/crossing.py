@@ -66,7 +66,8 @@ from ..config import ModelConfig
 from ..dsp import floor as FL
 from ..dsp.stft import stft
 from ..recording import Channel
-from .mismatch import MismatchComponent
+from . import _kernels as K
+from .mismatch import MismatchComponent, located_near
 from .naming import Candidate
 from .overlay import Comparison, frame_len
 
@@ -259,8 +260,7 @@ def _amplification_db(f: NDArray[np.float64], fn: float, zeta: float, amp: NDArr
     """``10 log10(1 + A (2 zeta r)^2 |H|^2)``, shape (n_amp, n_frames); A the peak power ratio, r = f / fn.
 
     ``(2 zeta r)^2 |H|^2`` is 1 at fn and falls to 0 on both sides (the share of the line the mode carries)."""
-    r = f / fn
-    g = (2 * zeta * r) ** 2 / ((1 - r * r) ** 2 + (2 * zeta * r) ** 2)
+    g = (2 * zeta * f / fn) ** 2 * K.sdof_power(f, fn, zeta)
     return 10.0 * np.log10(1.0 + amp[:, None] * g[None, :])
 
 
@@ -385,7 +385,7 @@ def _excluded(fn_grid: NDArray[np.float64], config: ModelConfig, located: Sequen
     for i, f in enumerate(fn_grid):
         for k, zeta in enumerate(ZETAS):
             out[i, k] = _known_mode(config, float(f), 2 * zeta * float(f)) is not None
-        if any(c.kind == "frequency" and abs(c.frequency_hz - f) <= max(0.5 * c.width_hz, 0.02 * f) for c in located):
+        if located_near(located, float(f), 0.02 * float(f)):
             out[i] = True
     return out
 

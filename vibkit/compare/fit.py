@@ -30,6 +30,7 @@ from scipy import optimize
 from ..config import Eccentricity, ModelConfig, ModeSpec
 from ..errors import ParameterError
 from ..model.simulate import SimulationError
+from . import _kernels as K
 from .acceptance import delta_bic, n_parameters
 from .mismatch import HUMP_MAX_MODEL_OVER_DB, MismatchComponent
 from .naming import Candidate, known_mode_at
@@ -209,8 +210,7 @@ def fit_mode_shape(comp: MismatchComponent, comparisons: Sequence[Comparison],
     f, e = prof
 
     def model(ff: np.ndarray, a: float, fn: float, zeta: float, c: float) -> np.ndarray:
-        r = ff / fn
-        return a / ((1 - r * r) ** 2 + (2 * zeta * r) ** 2) + c
+        return a * K.sdof_power(ff, fn, zeta) + c
 
     f_peak = float(f[int(np.argmax(e))])
     try:
@@ -255,12 +255,6 @@ def _excess_profile(comp: MismatchComponent, comparisons: Sequence[Comparison], 
         return None
     f = fs_list[0]
     return f, np.mean([np.interp(f, ff, ee) for ff, ee in zip(fs_list, ex_list, strict=True)], axis=0)
-
-
-def _sdof_power(ff: np.ndarray, fn: float, zeta: float) -> np.ndarray:
-    """|H|^2 of a single-DOF resonance, 1 at a quasi-static frequency (displacement receptance shape)."""
-    r = ff / fn
-    return 1.0 / ((1 - r * r) ** 2 + (2 * zeta * r) ** 2)
 
 
 def fit_window(comp: MismatchComponent) -> tuple[float, float]:
@@ -324,7 +318,7 @@ def _fit_hump(comp: MismatchComponent, comparisons: Sequence[Comparison],
         out = []
         for j, (ff, lt, p0) in enumerate(rows):
             amp, c = 10 ** x[2 + j], x[2 + n + j]
-            out.append(lt - c - 10 * np.log10(p0 + amp * _sdof_power(ff, fn, zeta) * (2 * zeta) ** 2))
+            out.append(lt - c - 10 * np.log10(p0 + amp * K.sdof_power(ff, fn, zeta) * (2 * zeta) ** 2))
         return np.concatenate(out)
 
     # amplitude A is that of the peak (|H|^2 (2 zeta)^2 = 1 at resonance): start from the hump's own excess

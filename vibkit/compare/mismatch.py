@@ -256,6 +256,11 @@ def _cross_z(comp: MismatchComponent, c: ChannelComparison) -> float:
     return float(np.nanmax(z)) if np.isfinite(z).any() else float("nan")
 
 
+def located_near(located: Sequence[MismatchComponent], freq_hz: float, tol_hz: float) -> bool:
+    """A located fixed-frequency component holds `freq_hz`: within half its width or `tol_hz` of its place."""
+    return any(c.kind == "frequency" and abs(c.frequency_hz - freq_hz) <= max(0.5 * c.width_hz, tol_hz) for c in located)
+
+
 def _same(a: MismatchComponent, b: MismatchComponent, tol_rel: float, step_o: float = 0.0625) -> bool:
     if a.sign != b.sign:
         return False

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from ..config import ModelConfig
 from ..dsp.oma import IdentifiedMode, TrackedMode, operational_modes, track_modes
 from ..errors import ParameterError
-from .mismatch import MismatchComponent
+from .mismatch import MismatchComponent, located_near
 from .naming import NEAR_MODE_REL, Candidate
 from .overlay import Comparison
 
@@ -142,7 +142,7 @@ def modal_components(evidence: ModalEvidence, config: ModelConfig, comparisons: 
             tol = max(FREQ_TOL_REL * f, 2 * df)
             if any(abs(k.freq_hz - f) <= tol for k in config.modes) or any(abs(s - f) <= tol for s in seen):
                 continue
-            if any(c.kind == "frequency" and abs(c.frequency_hz - f) <= max(0.5 * c.width_hz, tol) for c in located):
+            if located_near(located, f, tol):
                 continue
             if f > float(c0.frequency_hz[-1]):
                 continue
